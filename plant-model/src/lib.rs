@@ -1,0 +1,28 @@
+//! # plant-model
+//!
+//! The co-simulated AMB rig: a flexible rotor (Timoshenko FE reduced to its modes),
+//! backup bearings with Hertzian/Hunt–Crossley contact and friction, pedestals,
+//! passive magnetic stiffness, unbalance, drive and brake. It stands in for the
+//! hardware when there is none; the controller never depends on this crate.
+//!
+//! Module map (one idea each):
+//! - [`config`]: the rig TOML schema and its validation;
+//! - [`rotor`]: Timoshenko element matrices and assembly;
+//! - [`modal`]: free-free modal reduction;
+//! - [`contact`]: static force–deflection chain, Hunt–Crossley damping, friction law;
+//! - [`bearing`]: a backup bearing at run time (contact geometry, race drag);
+//! - [`integrator`]: the adaptive Dormand–Prince 5(4) integrator;
+//! - [`plant`]: the plant as a system with inputs, state and outputs;
+//! - [`analysis`]: linearised natural frequencies and whirl directions (`amb modes`).
+
+pub mod analysis;
+pub mod bearing;
+pub mod config;
+pub mod contact;
+pub mod integrator;
+pub mod modal;
+pub mod plant;
+pub mod rotor;
+
+pub use config::{ConfigError, RigConfig};
+pub use plant::{InitialCondition, Plant, PlantInput, PlantOutput};

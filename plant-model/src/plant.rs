@@ -1,0 +1,643 @@
+//! The co-simulated plant as a system with explicit inputs and outputs.
+//!
+//! `Plant::step(dt, &input)` advances the rig by one interface period and returns the
+//! outputs: sensor-plane displacements, speed and the truth channels (contact forces,
+//! race speeds, displacements at the bearing planes). Between calls the state only
+//! changes through `step`, so a controller on the other side of a bus sees exactly
+//! what an in-process caller sees. Nothing allocates after `Plant::new`.
+
+use crate::bearing::{BackupBearing, ContactResult};
+use crate::config::{BearingKind, Orientation, PedestalConfig, RigConfig};
+use crate::integrator::{Dopri5, Stats, StepError, System};
+use crate::modal::{ModalError, ModalRotor};
+use crate::rotor::{RotorFe, RotorProperties};
+use nalgebra::DVector;
+
+/// Inputs of one interface period, held constant over it (zero-order hold).
+#[derive(Debug, Clone, PartialEq)]
+pub struct PlantInput {
+    /// Force of each AMB on the rotor in the plant frame, N (zero after a drop).
+    pub amb_force_n: Vec<[f64; 2]>,
+    /// Drive speed controller active.
+    pub drive_enabled: bool,
+    pub speed_setpoint_rad_s: f64,
+    pub brake_engaged: bool,
+}
+
+/// Truth channels of one backup bearing.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct BearingOutput {
+    /// Rotor displacement relative to the bearing (pedestal) centre, m.
+    pub x_m: f64,
+    pub y_m: f64,
+    pub penetration_m: f64,
+    pub normal_force_n: f64,
+    pub tangential_force_n: f64,
+    pub race_speed_rad_s: f64,
+    /// Largest normal force seen at any internal step since the last `reset_peaks`.
+    pub peak_normal_force_n: f64,
+}
+
+/// Outputs after a step.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct PlantOutput {
+    pub time_s: f64,
+    pub speed_rad_s: f64,
+    pub angle_rad: f64,
+    pub bearings: Vec<BearingOutput>,
+    /// Sensor readings in each sensor's own (possibly rotated) axes, m.
+    pub sensors: Vec<[f64; 2]>,
+    /// Rotor displacement at each AMB plane, plant frame, m.
+    pub amb_displacement_m: Vec<[f64; 2]>,
+    pub drive_torque_n_m: f64,
+    pub brake_torque_n_m: f64,
+}
+
+/// Where the rotor starts (relative to the backup-bearing centres) and how fast it spins.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct InitialCondition {
+    pub speed_rad_s: f64,
+    pub position_m: [f64; 2],
+    pub velocity_m_s: [f64; 2],
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum BuildError {
+    #[error(transparent)]
+    Modal(#[from] ModalError),
+}
+
+/// A point on the shaft where forces act or displacements are read: the translation
+/// row of the mode shapes at that node.
+#[derive(Debug, Clone)]
+struct Port {
+    row: Vec<f64>,
+}
+
+impl Port {
+    #[inline]
+    fn dot(&self, eta: &[f64]) -> f64 {
+        self.row.iter().zip(eta).map(|(a, b)| a * b).sum()
+    }
+}
+
+#[derive(Debug, Clone)]
+struct Pedestal {
+    cfg: PedestalConfig,
+    idx: usize,
+}
+
+/// The equations of motion and their scratch space.
+#[derive(Debug, Clone)]
+pub struct Model {
+    pub props: RotorProperties,
+    pub modal: ModalRotor,
+    m: usize,
+    bearings: Vec<BackupBearing>,
+    bearing_ports: Vec<Port>,
+    race_idx: Vec<Option<usize>>,
+    pedestals: Vec<Option<Pedestal>>,
+    lin_ports: Vec<(Port, f64)>,
+    amb_ports: Vec<Port>,
+    sensor_ports: Vec<(Port, f64)>,
+    unbalance: Vec<(Port, f64, f64)>,
+    gravity_modal_y: Vec<f64>,
+    gravity: f64,
+    aero: f64,
+    brake_torque: f64,
+    speed_ctrl: Option<(f64, f64, f64)>,
+    drive_idx: usize,
+    n: usize,
+    atol: Vec<f64>,
+    // Per-step inputs and discrete states.
+    input: PlantInput,
+    latched: Vec<Option<f64>>,
+    // Scratch written by the last rhs evaluation.
+    contacts: Vec<ContactResult>,
+    modal_fx: Vec<f64>,
+    modal_fy: Vec<f64>,
+    last_drive_torque: f64,
+    last_brake_torque: f64,
+    scratch_dy: Vec<f64>,
+}
+
+impl Model {
+    const THETA: usize = 0;
+    fn theta_idx(&self) -> usize {
+        4 * self.m + Self::THETA
+    }
+    fn omega_idx(&self) -> usize {
+        4 * self.m + 1
+    }
+
+    fn new(cfg: &RigConfig) -> Result<Model, BuildError> {
+        let fe = RotorFe::from_config(cfg);
+        let modal = ModalRotor::reduce(
+            &fe,
+            cfg.rotor.model,
+            cfg.rotor.modal_cutoff_hz,
+            cfg.rotor.modal_damping,
+        )?;
+        let m = modal.modes();
+        let port = |node: usize| Port {
+            row: modal.translation_row(node),
+        };
+        let bearings: Vec<BackupBearing> =
+            cfg.backup_bearings.iter().map(BackupBearing::from_config).collect();
+        let bearing_ports = bearings.iter().map(|b| port(b.node)).collect();
+        let mut n = 4 * m + 2;
+        let mut race_idx = Vec::new();
+        for b in &bearings {
+            if b.kind == BearingKind::Rolling {
+                race_idx.push(Some(n));
+                n += 1;
+            } else {
+                race_idx.push(None);
+            }
+        }
+        let mut pedestals = Vec::new();
+        for b in &cfg.backup_bearings {
+            pedestals.push(b.pedestal.clone().map(|p| {
+                let idx = n;
+                n += 4;
+                Pedestal { cfg: p, idx }
+            }));
+        }
+        let drive_idx = n;
+        n += 1;
+        // Linear stiffness to ground: force = −k r. PM-bias AMBs contribute −k_neg.
+        let mut lin_ports = Vec::new();
+        for a in &cfg.ambs {
+            if a.passive_negative_stiffness_n_m != 0.0 {
+                lin_ports.push((port(a.node), -a.passive_negative_stiffness_n_m));
+            }
+        }
+        for p in &cfg.passive_stiffness {
+            lin_ports.push((port(p.node), p.stiffness_n_m));
+        }
+        let amb_ports = cfg.ambs.iter().map(|a| port(a.node)).collect();
+        let sensor_ports = cfg
+            .sensors
+            .iter()
+            .map(|s| (port(s.node), s.axis_angle_deg.to_radians()))
+            .collect();
+        let mut unbalance: Vec<(Port, f64, f64)> = cfg
+            .unbalance
+            .iter()
+            .map(|u| (port(u.node), u.mass_radius_kg_m, u.phase_deg.to_radians()))
+            .collect();
+        if let Some(g) = &cfg.unbalance_grade {
+            // ISO 21940-11: e_per = G / Ω_service; U_total = M · e_per.
+            let omega = g.service_speed_rpm * std::f64::consts::PI / 30.0;
+            let total = fe.props.mass_kg * g.grade_mm_s * 1e-3 / omega;
+            let shares: Vec<f64> = if g.shares.is_empty() {
+                vec![1.0; g.nodes.len()]
+            } else {
+                g.shares.clone()
+            };
+            let sum: f64 = shares.iter().sum();
+            for (node, s) in g.nodes.iter().zip(&shares) {
+                unbalance.push((port(*node), total * s / sum, g.phase_deg.to_radians()));
+            }
+        }
+        let gravity = match cfg.rig.orientation {
+            Orientation::Horizontal => cfg.rig.gravity_m_s2,
+            Orientation::Vertical => 0.0,
+        };
+        let mut ones = DVector::zeros(2 * fe.nodes());
+        for j in 0..fe.nodes() {
+            ones[2 * j] = 1.0;
+        }
+        let gm = modal.phi.transpose() * (&fe.m * ones);
+        let gravity_modal_y = gm.iter().map(|x| -gravity * x).collect();
+        let brake_torque = match &cfg.drive.brake {
+            Some(b) => match (b.torque_n_m, b.stop_time_s, b.from_speed_rpm) {
+                (Some(t), _, _) => t,
+                // Constant torque that stops the polar inertia from n in t (002_…).
+                (None, Some(t), Some(n)) => {
+                    fe.props.ip_kg_m2 * n * std::f64::consts::PI / 30.0 / t
+                }
+                _ => 0.0,
+            },
+            None => 0.0,
+        };
+        let speed_ctrl = cfg
+            .drive
+            .speed_controller
+            .as_ref()
+            .map(|s| (s.kp_n_m_s, s.ki_n_m, s.torque_limit_n_m));
+        let a = cfg.integrator.atol_m;
+        let mut atol = vec![a; n];
+        for v in atol.iter_mut().take(4 * m).skip(2 * m) {
+            *v = a * 1e3;
+        }
+        atol[4 * m] = 1e-6;
+        atol[4 * m + 1] = 1e-3;
+        for r in race_idx.iter().flatten() {
+            atol[*r] = 1e-3;
+        }
+        for p in pedestals.iter().flatten() {
+            atol[p.idx + 2] = a * 1e3;
+            atol[p.idx + 3] = a * 1e3;
+        }
+        atol[drive_idx] = 1e-6;
+        let nb = bearings.len();
+        Ok(Model {
+            props: fe.props,
+            m,
+            bearings,
+            bearing_ports,
+            race_idx,
+            pedestals,
+            lin_ports,
+            amb_ports,
+            sensor_ports,
+            unbalance,
+            gravity_modal_y,
+            gravity,
+            aero: cfg.drive.aero_drag_n_m_s2,
+            brake_torque,
+            speed_ctrl,
+            drive_idx,
+            n,
+            atol,
+            input: PlantInput {
+                amb_force_n: vec![[0.0; 2]; cfg.ambs.len()],
+                drive_enabled: false,
+                speed_setpoint_rad_s: 0.0,
+                brake_engaged: false,
+            },
+            latched: vec![None; nb],
+            contacts: vec![ContactResult::default(); nb],
+            modal_fx: vec![0.0; m],
+            modal_fy: vec![0.0; m],
+            modal,
+            last_drive_torque: 0.0,
+            last_brake_torque: 0.0,
+            scratch_dy: vec![0.0; n],
+        })
+    }
+
+    /// Pedestal displacement and velocity of bearing b.
+    #[inline]
+    fn pedestal_state(&self, b: usize, y: &[f64]) -> ([f64; 2], [f64; 2]) {
+        match &self.pedestals[b] {
+            Some(p) => ([y[p.idx], y[p.idx + 1]], [y[p.idx + 2], y[p.idx + 3]]),
+            None => ([0.0; 2], [0.0; 2]),
+        }
+    }
+
+    fn drive_torque(&self, y: &[f64]) -> (f64, f64) {
+        let omega = y[self.omega_idx()];
+        let mut drive = 0.0;
+        let mut dz = 0.0;
+        if let (true, Some((kp, ki, lim))) = (self.input.drive_enabled, self.speed_ctrl) {
+            let e = self.input.speed_setpoint_rad_s - omega;
+            let raw = kp * e + ki * y[self.drive_idx];
+            drive = raw.clamp(-lim, lim);
+            // Conditional integration (anti-windup).
+            if raw == drive || raw.signum() != e.signum() {
+                dz = e;
+            }
+        }
+        (drive, dz)
+    }
+
+    fn brake(&self, omega: f64) -> f64 {
+        if self.input.brake_engaged {
+            // Smoothed through zero speed so the rotor comes to rest instead of reversing.
+            self.brake_torque * (omega / 0.5).tanh()
+        } else {
+            0.0
+        }
+    }
+
+    /// Total mechanical energy of the conservative parts (kinetic + elastic + gravity).
+    pub fn energy(&self, y: &[f64]) -> f64 {
+        let m = self.m;
+        let md = &self.modal;
+        let mut e = 0.0;
+        for i in 0..m {
+            e += 0.5 * md.mass[i] * (y[2 * m + i].powi(2) + y[3 * m + i].powi(2));
+            e += 0.5 * md.stiffness[i] * (y[i].powi(2) + y[m + i].powi(2));
+            e -= self.gravity_modal_y[i] * y[m + i];
+        }
+        e += 0.5 * self.props.ip_kg_m2 * y[self.omega_idx()].powi(2);
+        for (b, bb) in self.bearings.iter().enumerate() {
+            if let (Some(r), Some(j)) = (self.race_idx[b], bb.race_inertia) {
+                e += 0.5 * j * y[r].powi(2);
+            }
+            let p = &self.bearing_ports[b];
+            let (pp, _) = self.pedestal_state(b, y);
+            let rx = p.dot(&y[..m]) - pp[0];
+            let ry = p.dot(&y[m..2 * m]) - pp[1];
+            e += bb.curve.potential((rx * rx + ry * ry).sqrt() - bb.clearance_m);
+            if let Some(ped) = &self.pedestals[b] {
+                let c = &ped.cfg;
+                e += 0.5 * c.mass_kg * (y[ped.idx + 2].powi(2) + y[ped.idx + 3].powi(2));
+                e += 0.5 * (c.stiffness_x_n_m * pp[0].powi(2) + c.stiffness_y_n_m * pp[1].powi(2));
+                e += c.mass_kg * self.gravity * pp[1];
+            }
+        }
+        for (p, k) in &self.lin_ports {
+            let (u, v) = (p.dot(&y[..m]), p.dot(&y[m..2 * m]));
+            e += 0.5 * k * (u * u + v * v);
+        }
+        e
+    }
+}
+
+impl System for Model {
+    fn dim(&self) -> usize {
+        self.n
+    }
+
+    fn atol(&self, i: usize) -> f64 {
+        self.atol[i]
+    }
+
+    fn rhs(&mut self, _t: f64, y: &[f64], dy: &mut [f64]) {
+        let m = self.m;
+        let (ex, rest) = y.split_at(m);
+        let (ey, rest) = rest.split_at(m);
+        let (vx, rest) = rest.split_at(m);
+        let vy = &rest[..m];
+        let theta = y[self.theta_idx()];
+        let omega = y[self.omega_idx()];
+        for i in 0..m {
+            self.modal_fx[i] = 0.0;
+            self.modal_fy[i] = self.gravity_modal_y[i];
+        }
+        let mut rotor_torque = 0.0;
+        // Backup-bearing contacts.
+        for b in 0..self.bearings.len() {
+            let p = &self.bearing_ports[b];
+            let (pp, pv) = self.pedestal_state(b, y);
+            let r = [p.dot(ex) - pp[0], p.dot(ey) - pp[1]];
+            let v = [p.dot(vx) - pv[0], p.dot(vy) - pv[1]];
+            let race = self.race_idx[b].map_or(0.0, |i| y[i]);
+            let c = self.bearings[b].evaluate(r, v, omega, race, self.latched[b]);
+            for i in 0..m {
+                self.modal_fx[i] += p.row[i] * c.fx_n;
+                self.modal_fy[i] += p.row[i] * c.fy_n;
+            }
+            rotor_torque += c.rotor_torque_n_m;
+            if let (Some(ri), Some(j)) = (self.race_idx[b], self.bearings[b].race_inertia) {
+                dy[ri] = c.race_torque_n_m / j;
+            }
+            if let Some(ped) = &self.pedestals[b] {
+                let pc = &ped.cfg;
+                dy[ped.idx] = pv[0];
+                dy[ped.idx + 1] = pv[1];
+                dy[ped.idx + 2] =
+                    (-pc.stiffness_x_n_m * pp[0] - pc.damping_x_n_s_m * pv[0] - c.fx_n) / pc.mass_kg;
+                dy[ped.idx + 3] = (-pc.stiffness_y_n_m * pp[1]
+                    - pc.damping_y_n_s_m * pv[1]
+                    - c.fy_n)
+                    / pc.mass_kg
+                    - self.gravity;
+            }
+            self.contacts[b] = c;
+        }
+        // Linear passive stiffness (PM negative stiffness) to ground.
+        for (p, k) in &self.lin_ports {
+            let (fx, fy) = (-k * p.dot(ex), -k * p.dot(ey));
+            for i in 0..m {
+                self.modal_fx[i] += p.row[i] * fx;
+                self.modal_fy[i] += p.row[i] * fy;
+            }
+        }
+        // AMB forces (inputs).
+        for (p, f) in self.amb_ports.iter().zip(&self.input.amb_force_n) {
+            for i in 0..m {
+                self.modal_fx[i] += p.row[i] * f[0];
+                self.modal_fy[i] += p.row[i] * f[1];
+            }
+        }
+        // Spin: drive, brake, aerodynamic drag and friction at the contacts.
+        let (drive, dz) = self.drive_torque(y);
+        let brake = self.brake(omega);
+        let aero = self.aero * omega * omega.abs();
+        let omega_dot = (drive - brake - aero + rotor_torque) / self.props.ip_kg_m2;
+        self.last_drive_torque = drive;
+        self.last_brake_torque = brake;
+        // Unbalance: F = U (Ω² [cos, sin] + Ω̇ [sin, −cos]) of the angle θ + φ.
+        for (p, u, phase) in &self.unbalance {
+            let (s, c) = (theta + phase).sin_cos();
+            let fx = u * (omega * omega * c + omega_dot * s);
+            let fy = u * (omega * omega * s - omega_dot * c);
+            for i in 0..m {
+                self.modal_fx[i] += p.row[i] * fx;
+                self.modal_fy[i] += p.row[i] * fy;
+            }
+        }
+        let md = &self.modal;
+        for i in 0..m {
+            let mut gx = 0.0;
+            let mut gy = 0.0;
+            for j in 0..m {
+                let g = md.gyro[(i, j)];
+                gx += g * vx[j];
+                gy += g * vy[j];
+            }
+            dy[i] = vx[i];
+            dy[m + i] = vy[i];
+            dy[2 * m + i] = (self.modal_fx[i] - md.damping[i] * vx[i] - md.stiffness[i] * ex[i]
+                - omega * gy)
+                / md.mass[i];
+            dy[3 * m + i] = (self.modal_fy[i] - md.damping[i] * vy[i] - md.stiffness[i] * ey[i]
+                + omega * gx)
+                / md.mass[i];
+        }
+        dy[self.theta_idx()] = omega;
+        dy[self.omega_idx()] = omega_dot;
+        dy[self.drive_idx] = dz;
+    }
+}
+
+/// The plant: model, state, integrator and the latest outputs.
+#[derive(Debug, Clone)]
+pub struct Plant {
+    model: Model,
+    y: Vec<f64>,
+    t: f64,
+    integ: Dopri5,
+    out: PlantOutput,
+}
+
+impl Plant {
+    pub fn new(cfg: &RigConfig) -> Result<Plant, BuildError> {
+        let model = Model::new(cfg)?;
+        let n = model.n;
+        let integ = Dopri5::new(n, cfg.integrator.rtol, cfg.integrator.max_step_s);
+        let out = PlantOutput {
+            bearings: vec![BearingOutput::default(); model.bearings.len()],
+            sensors: vec![[0.0; 2]; model.sensor_ports.len()],
+            amb_displacement_m: vec![[0.0; 2]; model.amb_ports.len()],
+            ..Default::default()
+        };
+        let mut p = Plant {
+            model,
+            y: vec![0.0; n],
+            t: 0.0,
+            integ,
+            out,
+        };
+        p.set_initial(InitialCondition {
+            speed_rad_s: 0.0,
+            position_m: [0.0; 2],
+            velocity_m_s: [0.0; 2],
+        });
+        Ok(p)
+    }
+
+    /// A zero input of the right shape (no AMB force, drive off, brake off).
+    pub fn idle_input(&self) -> PlantInput {
+        PlantInput {
+            amb_force_n: vec![[0.0; 2]; self.model.amb_ports.len()],
+            drive_enabled: false,
+            speed_setpoint_rad_s: 0.0,
+            brake_engaged: false,
+        }
+    }
+
+    /// Reset time and state: rigid rotor at the given position/velocity relative to the
+    /// backup-bearing centres (the same at every bearing plane), pedestals at static
+    /// equilibrium, races at rest.
+    pub fn set_initial(&mut self, ic: InitialCondition) {
+        let md = &self.model;
+        let m = md.m;
+        self.y.iter_mut().for_each(|v| *v = 0.0);
+        let mut ped_offset = [0.0f64; 2];
+        for p in md.pedestals.iter().flatten() {
+            let dy = -p.cfg.mass_kg * md.gravity / p.cfg.stiffness_y_n_m;
+            self.y[p.idx + 1] = dy;
+            ped_offset[1] = ped_offset[1].min(dy);
+        }
+        // Rigid-body modes 0 (translation, unit everywhere) and 1 (tilt) place the rotor.
+        self.y[0] = ic.position_m[0] + ped_offset[0];
+        self.y[m] = ic.position_m[1] + ped_offset[1];
+        self.y[2 * m] = ic.velocity_m_s[0];
+        self.y[3 * m] = ic.velocity_m_s[1];
+        self.y[md.omega_idx()] = ic.speed_rad_s;
+        self.t = 0.0;
+        self.model.latched.iter_mut().for_each(|l| *l = None);
+        self.integ.invalidate();
+        self.integ.stats = Stats {
+            min_step_s: f64::INFINITY,
+            ..Default::default()
+        };
+        self.refresh_output();
+        for b in self.out.bearings.iter_mut() {
+            b.peak_normal_force_n = 0.0;
+        }
+    }
+
+    /// Advance by `dt` with `input` held. Errors only if the integrator cannot proceed.
+    pub fn step(&mut self, dt: f64, input: &PlantInput) -> Result<&PlantOutput, StepError> {
+        if *input != self.model.input {
+            self.model.input.clone_from(input);
+            self.integ.invalidate();
+        }
+        let t_end = self.t + dt;
+        let peaks = &mut self.out.bearings;
+        self.integ
+            .integrate(&mut self.model, &mut self.t, &mut self.y, t_end, |model, _t, _y| {
+                let mut changed = false;
+                for (b, c) in model.contacts.iter().enumerate() {
+                    peaks[b].peak_normal_force_n = peaks[b].peak_normal_force_n.max(c.normal_force_n);
+                    if c.penetration_m > 0.0 {
+                        if model.latched[b].is_none() {
+                            model.latched[b] = Some(c.penetration_rate_m_s);
+                            changed = true;
+                        }
+                    } else if model.latched[b].is_some() {
+                        model.latched[b] = None;
+                        changed = true;
+                    }
+                }
+                changed
+            })?;
+        self.refresh_output();
+        Ok(&self.out)
+    }
+
+    fn refresh_output(&mut self) {
+        // Evaluate at the current state so that outputs never depend on which stage of
+        // the integrator ran last (mem::take of a Vec does not allocate).
+        let mut dy = std::mem::take(&mut self.model.scratch_dy);
+        self.model.rhs(self.t, &self.y, &mut dy);
+        self.model.scratch_dy = dy;
+        let md = &self.model;
+        let m = md.m;
+        let y = &self.y;
+        self.out.time_s = self.t;
+        self.out.speed_rad_s = y[md.omega_idx()];
+        self.out.angle_rad = y[md.theta_idx()];
+        for (b, o) in self.out.bearings.iter_mut().enumerate() {
+            let p = &md.bearing_ports[b];
+            let (pp, _) = md.pedestal_state(b, y);
+            let c = &md.contacts[b];
+            o.x_m = p.dot(&y[..m]) - pp[0];
+            o.y_m = p.dot(&y[m..2 * m]) - pp[1];
+            o.penetration_m = c.penetration_m;
+            o.normal_force_n = c.normal_force_n;
+            o.tangential_force_n = c.tangential_force_n;
+            o.race_speed_rad_s = md.race_idx[b].map_or(0.0, |i| y[i]);
+            o.peak_normal_force_n = o.peak_normal_force_n.max(c.normal_force_n);
+        }
+        for (s, (p, ang)) in self.out.sensors.iter_mut().zip(&md.sensor_ports) {
+            let (u, v) = (p.dot(&y[..m]), p.dot(&y[m..2 * m]));
+            let (sa, ca) = ang.sin_cos();
+            *s = [ca * u + sa * v, -sa * u + ca * v];
+        }
+        for (d, p) in self.out.amb_displacement_m.iter_mut().zip(&md.amb_ports) {
+            *d = [p.dot(&y[..m]), p.dot(&y[m..2 * m])];
+        }
+        self.out.drive_torque_n_m = md.last_drive_torque;
+        self.out.brake_torque_n_m = md.last_brake_torque;
+    }
+
+    pub fn output(&self) -> &PlantOutput {
+        &self.out
+    }
+
+    /// Reset the peak-force trackers of the truth channels.
+    pub fn reset_peaks(&mut self) {
+        for b in self.out.bearings.iter_mut() {
+            b.peak_normal_force_n = b.normal_force_n;
+        }
+    }
+
+    pub fn time_s(&self) -> f64 {
+        self.t
+    }
+
+    pub fn energy(&self) -> f64 {
+        self.model.energy(&self.y)
+    }
+
+    pub fn properties(&self) -> RotorProperties {
+        self.model.props
+    }
+
+    pub fn modal(&self) -> &ModalRotor {
+        &self.model.modal
+    }
+
+    pub fn bearings(&self) -> &[BackupBearing] {
+        &self.model.bearings
+    }
+
+    pub fn brake_torque_n_m(&self) -> f64 {
+        self.model.brake_torque
+    }
+
+    pub fn integrator_stats(&self) -> Stats {
+        self.integ.stats
+    }
+
+    pub fn state_dim(&self) -> usize {
+        self.model.n
+    }
+}
