@@ -60,6 +60,8 @@ pub struct ModesReport {
     pub cg_m: f64,
     pub length_m: f64,
     pub retained_modes_per_plane: usize,
+    /// Rigid-body modes at 0 Hz (counted in state space: 8 for a free rotor, both planes).
+    pub rigid_body_eigenvalues: usize,
     pub modes: Vec<Mode>,
 }
 
@@ -171,6 +173,10 @@ pub fn modes(
         }
     }
     let mut out = eigen_modes(&mm, &cc, &kk, m, speed_rad_s != 0.0);
+    // Zero eigenvalues (free rigid-body motion) carry no frequency or damping.
+    let before = out.len();
+    out.retain(|md| md.natural_frequency_hz > 1e-3);
+    let rigid_body_eigenvalues = before - out.len();
     out.sort_by(|a, b| {
         a.frequency_hz
             .total_cmp(&b.frequency_hz)
@@ -191,6 +197,7 @@ pub fn modes(
         cg_m: props.cg_m,
         length_m: props.length_m,
         retained_modes_per_plane: m,
+        rigid_body_eigenvalues,
         modes: out,
     })
 }

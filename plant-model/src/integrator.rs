@@ -120,13 +120,13 @@ impl Dopri5 {
         }
         while t_end - *t > 1e-15 * t_end.abs().max(1.0) {
             let remaining = t_end - *t;
-            let mut h = self.h.min(self.max_step);
-            // Land exactly on t_end; avoid a sliver step right after.
-            if h >= remaining {
-                h = remaining;
-            } else if h > 0.5 * remaining {
-                h = 0.5 * remaining;
-            }
+            // Land exactly on t_end in equal steps no longer than the proposal.
+            let prop = self.h.min(self.max_step);
+            let h = if prop >= remaining {
+                remaining
+            } else {
+                remaining / (remaining / prop).ceil()
+            };
             let [k1, k2, k3, k4, k5, k6, k7] = &mut self.k;
             let tmp = &mut self.tmp;
             for i in 0..n {
@@ -177,10 +177,8 @@ impl Dopri5 {
                 } else {
                     (0.9 * err.powf(-0.2)).clamp(0.2, 5.0)
                 };
-                // Do not let the landing step (h = remaining) shrink the proposal.
-                if h >= 0.99 * self.h.min(self.max_step) || fac < 1.0 {
-                    self.h = (h * fac).min(self.max_step);
-                }
+                // A step shortened to land on t_end does not shrink the proposal.
+                self.h = if fac < 1.0 { h * fac } else { (h * fac).max(self.h) }.min(self.max_step);
                 if after_step(sys, *t, y) {
                     sys.rhs(*t, y, k1);
                     self.stats.rhs_evals += 1;

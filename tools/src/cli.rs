@@ -1,0 +1,288 @@
+//! Command-line front end: parses arguments, loads configs, prints results.
+//! Every failure is a one-line message naming what is wrong and exit code 2.
+
+use crate::drop_sim::{run_drop, DropSpec, DropSummary};
+use crate::mcap_log::{FileLog, RunInfo};
+use clap::{Parser, Subcommand};
+use plant_model::analysis::{self, Supports, Whirl};
+use plant_model::RigConfig;
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+#[derive(Parser, Debug)]
+#[command(name = "amb", version, about = "amb-hil: AMB controller, co-simulated rig and backup-bearing drop tests")]
+struct Cli {
+    #[command(subcommand)]
+    cmd: Cmd,
+}
+
+#[derive(Subcommand, Debug)]
+enum Cmd {
+    /// Open-loop drop: AMB forces off from t = 0, rotor released at a position and
+    /// velocity in the bearing planes; writes an MCAP file and prints a summary.
+    Sim {
+        /// Rig file, e.g. configs/rigs/expander.toml.
+        rig: PathBuf,
+        /// Drop speed (default: the rig's top speed), rpm.
+        #[arg(long)]
+        speed: Option<f64>,
+        /// Start position and velocity relative to the bearing centres: X,Y,VX,VY in
+        /// m and m/s (default 0,0,0,0; 000_… used 50 % of the gap and v0 = 0.01 m/s
+        /// in backward-whirl direction).
+        #[arg(long, value_name = "X,Y,VX,VY", allow_hyphen_values = true)]
+        from: Option<String>,
+        /// Simulated time, s.
+        #[arg(long, default_value_t = 1.0)]
+        duration: f64,
+        /// Output file.
+        #[arg(long, default_value = "drop.mcap")]
+        out: PathBuf,
+        /// Output sample rate, Hz (at least 1750, the 003_… logging rate).
+        #[arg(long, default_value_t = 5_000.0)]
+        rate: f64,
+        /// Free coast: do not engage the rig's configured brake.
+        #[arg(long)]
+        coast: bool,
+        /// Seconds after the drop during which the drive keeps the speed (003_…: 1.0 s).
+        #[arg(long, default_value_t = 0.0)]
+        drive_hold: f64,
+    },
+    /// Natural frequencies, damping ratios and whirl directions of the rotor.
+    Modes {
+        rig: PathBuf,
+        /// Spin speed for the gyroscopic terms, rpm.
+        #[arg(long, default_value_t = 0.0)]
+        speed: f64,
+        /// The rotor alone, without backup bearings, pedestals or magnetic stiffness.
+        #[arg(long)]
+        free_free: bool,
+        /// Machine-readable output (documented in docs/modes-json.md).
+        #[arg(long)]
+        json: bool,
+        /// Print at most this many modes.
+        #[arg(long, default_value_t = 20)]
+        max: usize,
+    },
+    /// Real-time factor of the reference drops (expander 10 s from 30 000 rpm, 9 t
+    /// motor 19 s braked from 6420 rpm), one core.
+    Bench {
+        /// Folder holding the rig files.
+        #[arg(long, default_value = "configs/rigs")]
+        rigs: PathBuf,
+        /// Only the expander (quick check).
+        #[arg(long)]
+        quick: bool,
+    },
+}
+
+pub fn main() -> ExitCode {
+    let cli = match Cli::try_parse() {
+        Ok(c) => c,
+        Err(e) => {
+            let _ = e.print();
+            return if e.use_stderr() { ExitCode::from(2) } else { ExitCode::SUCCESS };
+        }
+    };
+    let r = match cli.cmd {
+        Cmd::Sim {
+            rig,
+            speed,
+            from,
+            duration,
+            out,
+            rate,
+            coast,
+            drive_hold,
+        } => cmd_sim(&rig, speed, from.as_deref(), duration, &out, rate, !coast, drive_hold),
+        Cmd::Modes {
+            rig,
+            speed,
+            free_free,
+            json,
+            max,
+        } => cmd_modes(&rig, speed, free_free, json, max),
+        Cmd::Bench { rigs, quick } => cmd_bench(&rigs, quick),
+    };
+    match r {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(msg) => {
+            eprintln!("amb: {msg}");
+            ExitCode::from(2)
+        }
+    }
+}
+
+fn load(rig: &Path) -> Result<(RigConfig, String), String> {
+    let cfg = RigConfig::load(rig).map_err(|e| e.to_string())?;
+    let text = std::fs::read_to_string(rig).map_err(|e| format!("{}: {e}", rig.display()))?;
+    Ok((cfg, text))
+}
+
+fn parse_from(s: &str) -> Result<[f64; 4], String> {
+    let parts: Vec<&str> = s.split(',').map(str::trim).collect();
+    if parts.len() != 4 {
+        return Err(format!("--from needs X,Y,VX,VY (4 numbers), got `{s}`"));
+    }
+    let mut v = [0.0; 4];
+    for (i, p) in parts.iter().enumerate() {
+        v[i] = p
+            .parse::<f64>()
+            .ok()
+            .filter(|x| x.is_finite())
+            .ok_or_else(|| format!("--from: `{p}` is not a number"))?;
+    }
+    Ok(v)
+}
+
+const RPM: f64 = std::f64::consts::PI / 30.0;
+
+#[allow(clippy::too_many_arguments)]
+fn cmd_sim(
+    rig: &Path,
+    speed_rpm: Option<f64>,
+    from: Option<&str>,
+    duration: f64,
+    out: &Path,
+    rate: f64,
+    brake: bool,
+    drive_hold: f64,
+) -> Result<(), String> {
+    let (cfg, text) = load(rig)?;
+    let f = match from {
+        Some(s) => parse_from(s)?,
+        None => [0.0; 4],
+    };
+    let speed_rpm = speed_rpm.unwrap_or(cfg.rig.top_speed_rpm);
+    let spec = DropSpec {
+        speed_rad_s: speed_rpm * RPM,
+        position_m: [f[0], f[1]],
+        velocity_m_s: [f[2], f[3]],
+        duration_s: duration,
+        output_rate_hz: rate,
+        brake,
+        drive_hold_s: drive_hold,
+    };
+    spec.validate(&cfg).map_err(|e| e.to_string())?;
+    let mut extra = BTreeMap::new();
+    extra.insert("kind".into(), "open-loop drop".into());
+    extra.insert("drop_speed_rpm".into(), format!("{speed_rpm}"));
+    extra.insert("start_x_y_vx_vy".into(), format!("{},{},{},{}", f[0], f[1], f[2], f[3]));
+    extra.insert("duration_s".into(), format!("{duration}"));
+    extra.insert("sample_rate_hz".into(), format!("{rate}"));
+    extra.insert("brake".into(), format!("{brake}"));
+    extra.insert("drive_hold_s".into(), format!("{drive_hold}"));
+    let info = RunInfo {
+        rig: &cfg.rig.name,
+        config_path: &rig.display().to_string(),
+        config_text: &text,
+        bearing_names: cfg.backup_bearings.iter().map(|b| b.name.clone()).collect(),
+        sensor_names: cfg.sensors.iter().map(|s| s.name.clone()).collect(),
+        extra,
+    };
+    let mut log = FileLog::create(out, &info)?;
+    let summary = run_drop(&cfg, &spec, |o| log.write(o)).map_err(|e| e.to_string())?;
+    log.finish()?;
+    print_summary(&summary, out);
+    Ok(())
+}
+
+fn print_summary(s: &DropSummary, out: &Path) {
+    println!("drop on {}: {:.0} rpm -> {:.0} rpm in {:.3} s simulated", s.rig, s.initial_speed_rad_s / RPM, s.final_speed_rad_s / RPM, s.simulated_s);
+    println!("{:<20} {:>14} {:>18} {:>14} {:>16}", "bearing", "peak F_N [N]", "max displ. [mm]", "clear. [mm]", "race end [rpm]");
+    for b in &s.bearings {
+        println!(
+            "{:<20} {:>14.1} {:>18.4} {:>14.4} {:>16.0}",
+            b.name,
+            b.peak_normal_force_n,
+            b.max_displacement_m * 1e3,
+            b.clearance_m * 1e3,
+            b.final_race_speed_rad_s / RPM
+        );
+    }
+    println!(
+        "wall time {:.3} s, real-time factor {:.1}x; {} samples; {} steps ({} rejected), smallest step {:.2e} s",
+        s.wall_s,
+        s.realtime_factor(),
+        s.samples,
+        s.stats.accepted,
+        s.stats.rejected,
+        s.stats.min_step_s
+    );
+    println!("wrote {}", out.display());
+}
+
+fn cmd_modes(rig: &Path, speed_rpm: f64, free_free: bool, json: bool, max: usize) -> Result<(), String> {
+    let (cfg, _) = load(rig)?;
+    if !speed_rpm.is_finite() || speed_rpm.abs() > 1e6 {
+        return Err(format!("--speed {speed_rpm} rpm is not a usable speed"));
+    }
+    let supports = if free_free { Supports::FreeFree } else { Supports::BackupBearings };
+    let mut rep = analysis::modes(&cfg, speed_rpm * RPM, supports).map_err(|e| format!("{}: {e}", rig.display()))?;
+    rep.modes.truncate(max);
+    if json {
+        println!("{}", serde_json::to_string_pretty(&rep).map_err(|e| e.to_string())?);
+        return Ok(());
+    }
+    println!("rig {} at {:.0} rpm, supports: {}", rep.rig, rep.speed_rpm, rep.supports);
+    println!(
+        "rotor: mass {:.3} kg, Ip {:.5} kg m^2, It {:.5} kg m^2 (about CG), CG {:.4} m from node 0, length {:.4} m, {} modes per plane",
+        rep.mass_kg, rep.ip_kg_m2, rep.it_kg_m2, rep.cg_m, rep.length_m, rep.retained_modes_per_plane
+    );
+    if rep.rigid_body_eigenvalues > 0 {
+        println!("{} zero eigenvalues: free rigid-body motion (translation and tilt, both planes)", rep.rigid_body_eigenvalues);
+    }
+    println!("{:>4} {:>12} {:>12} {:>10} {:>9}", "#", "f [Hz]", "f_n [Hz]", "zeta", "whirl");
+    for (i, m) in rep.modes.iter().enumerate() {
+        let whirl = match m.whirl {
+            Whirl::Forward => "forward",
+            Whirl::Backward => "backward",
+            Whirl::None => "-",
+        };
+        let kind = if m.eigenvalue_im.abs() < 1e-9 && m.eigenvalue_re > 1e-6 { " (divergent: negative stiffness)" } else { "" };
+        println!(
+            "{:>4} {:>12.2} {:>12.2} {:>10.4} {:>9}{}",
+            i + 1,
+            m.frequency_hz,
+            m.natural_frequency_hz,
+            m.damping_ratio,
+            whirl,
+            kind
+        );
+    }
+    Ok(())
+}
+
+fn cmd_bench(rigs: &Path, quick: bool) -> Result<(), String> {
+    let mut cases: Vec<(&str, f64, f64, bool)> = vec![("expander.toml", 30_000.0, 10.0, true)];
+    if !quick {
+        cases.push(("motor-9t.toml", 6420.0, 19.0, true));
+    }
+    println!("{:<16} {:>10} {:>10} {:>10} {:>8} {:>10}", "rig", "speed", "sim [s]", "wall [s]", "RTF", "steps");
+    for (file, rpm, dur, brake) in cases {
+        let path = rigs.join(file);
+        let (cfg, _) = load(&path)?;
+        let c = cfg.backup_bearings[0].radial_clearance_m;
+        let spec = DropSpec {
+            speed_rad_s: rpm * RPM,
+            position_m: [0.0, 0.0],
+            velocity_m_s: [0.0, 0.0],
+            duration_s: dur,
+            output_rate_hz: 10_000.0,
+            brake,
+            drive_hold_s: 0.0,
+        };
+        let _ = c;
+        let s = run_drop(&cfg, &spec, |_| Ok(())).map_err(|e| format!("{file}: {e}"))?;
+        println!(
+            "{:<16} {:>10.0} {:>10.1} {:>10.3} {:>8.1} {:>10}",
+            cfg.rig.name,
+            rpm,
+            s.simulated_s,
+            s.wall_s,
+            s.realtime_factor(),
+            s.stats.accepted
+        );
+    }
+    Ok(())
+}

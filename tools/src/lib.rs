@@ -1,0 +1,12 @@
+//! # amb-tools
+//!
+//! The `amb` command and the library behind it. This is the only crate that wires the
+//! plant (plant-model) to anything else; the controller never depends on the plant.
+//!
+//! - [`drop_sim`]: open-loop drop runs (`amb sim`, `amb bench`);
+//! - [`mcap_log`]: MCAP output of the plant's channels;
+//! - [`cli`]: command-line front end of `amb`.
+
+pub mod cli;
+pub mod drop_sim;
+pub mod mcap_log;

@@ -1,0 +1,233 @@
+//! MCAP output of the plant's channels, JSON-encoded with JSON Schemas so that
+//! Foxglove and the Python `mcap` package decode it without project code. The format
+//! is documented in docs/mcap-format.md. The file holds only simulated time: the same
+//! config and inputs give the same bytes.
+
+use mcap::records::{MessageHeader, Metadata};
+use mcap::{Attachment, WriteOptions, Writer};
+use plant_model::PlantOutput;
+use serde::Serialize;
+use std::collections::BTreeMap;
+use std::fs::File;
+use std::io::{BufWriter, Seek, Write};
+use std::path::Path;
+
+const BEARING_SCHEMA: &str = r#"{
+  "title": "amb_hil.BearingTruth",
+  "description": "Truth channels of one backup bearing from the co-simulated plant (SI units)",
+  "type": "object",
+  "properties": {
+    "t_s": {"type": "number", "description": "simulated time since the drop, s"},
+    "x_m": {"type": "number", "description": "rotor displacement relative to the bearing centre, plant x, m"},
+    "y_m": {"type": "number", "description": "rotor displacement relative to the bearing centre, plant y (up), m"},
+    "penetration_m": {"type": "number", "description": "radial displacement minus clearance (contact when > 0), m"},
+    "normal_force_n": {"type": "number", "description": "contact normal force, N"},
+    "tangential_force_n": {"type": "number", "description": "friction force on the rotor, N"},
+    "race_speed_rad_s": {"type": "number", "description": "inner-race spin speed, rad/s"}
+  },
+  "required": ["t_s", "x_m", "y_m", "penetration_m", "normal_force_n", "tangential_force_n", "race_speed_rad_s"]
+}"#;
+
+const ROTOR_SCHEMA: &str = r#"{
+  "title": "amb_hil.RotorState",
+  "description": "Rotor spin state from the co-simulated plant",
+  "type": "object",
+  "properties": {
+    "t_s": {"type": "number"},
+    "speed_rad_s": {"type": "number"},
+    "speed_rpm": {"type": "number"},
+    "angle_rad": {"type": "number"},
+    "drive_torque_n_m": {"type": "number"},
+    "brake_torque_n_m": {"type": "number"}
+  },
+  "required": ["t_s", "speed_rad_s", "speed_rpm", "angle_rad", "drive_torque_n_m", "brake_torque_n_m"]
+}"#;
+
+const SENSOR_SCHEMA: &str = r#"{
+  "title": "amb_hil.SensorPlane",
+  "description": "Rotor displacement at a sensor plane in the sensor's own axes (a, b), m",
+  "type": "object",
+  "properties": {
+    "t_s": {"type": "number"},
+    "a_m": {"type": "number"},
+    "b_m": {"type": "number"}
+  },
+  "required": ["t_s", "a_m", "b_m"]
+}"#;
+
+#[derive(Serialize)]
+struct BearingMsg {
+    t_s: f64,
+    x_m: f64,
+    y_m: f64,
+    penetration_m: f64,
+    normal_force_n: f64,
+    tangential_force_n: f64,
+    race_speed_rad_s: f64,
+}
+
+#[derive(Serialize)]
+struct RotorMsg {
+    t_s: f64,
+    speed_rad_s: f64,
+    speed_rpm: f64,
+    angle_rad: f64,
+    drive_torque_n_m: f64,
+    brake_torque_n_m: f64,
+}
+
+#[derive(Serialize)]
+struct SensorMsg {
+    t_s: f64,
+    a_m: f64,
+    b_m: f64,
+}
+
+/// Writes plant outputs to an MCAP file.
+pub struct PlantLog<W: Write + Seek> {
+    w: Writer<W>,
+    bearing_ch: Vec<u16>,
+    sensor_ch: Vec<u16>,
+    rotor_ch: u16,
+    seq: u32,
+    buf: Vec<u8>,
+}
+
+pub type FileLog = PlantLog<BufWriter<File>>;
+
+/// Description of the run, written as the `amb_hil.run` metadata record.
+pub struct RunInfo<'a> {
+    pub rig: &'a str,
+    pub config_path: &'a str,
+    pub config_text: &'a str,
+    pub bearing_names: Vec<String>,
+    pub sensor_names: Vec<String>,
+    pub extra: BTreeMap<String, String>,
+}
+
+pub fn config_hash(text: &str) -> String {
+    use sha2::{Digest, Sha256};
+    let d = Sha256::digest(text.as_bytes());
+    d.iter().map(|b| format!("{b:02x}")).collect()
+}
+
+impl FileLog {
+    pub fn create(path: &Path, info: &RunInfo) -> Result<FileLog, String> {
+        let f = File::create(path).map_err(|e| format!("{}: cannot create: {e}", path.display()))?;
+        PlantLog::new(BufWriter::new(f), info).map_err(|e| format!("{}: {e}", path.display()))
+    }
+}
+
+impl<W: Write + Seek> PlantLog<W> {
+    pub fn new(out: W, info: &RunInfo) -> Result<PlantLog<W>, mcap::McapError> {
+        let mut w = WriteOptions::new()
+            .profile("")
+            .library(format!("amb-hil {}", env!("CARGO_PKG_VERSION")))
+            .compression(Some(mcap::Compression::Zstd))
+            .create(out)?;
+        let js = "jsonschema";
+        let sb = w.add_schema("amb_hil.BearingTruth", js, BEARING_SCHEMA.as_bytes())?;
+        let sr = w.add_schema("amb_hil.RotorState", js, ROTOR_SCHEMA.as_bytes())?;
+        let ss = w.add_schema("amb_hil.SensorPlane", js, SENSOR_SCHEMA.as_bytes())?;
+        let none = BTreeMap::new();
+        let rotor_ch = w.add_channel(sr, "/plant/rotor", "json", &none)?;
+        let mut bearing_ch = Vec::new();
+        for n in &info.bearing_names {
+            bearing_ch.push(w.add_channel(sb, &format!("/plant/bearing/{n}"), "json", &none)?);
+        }
+        let mut sensor_ch = Vec::new();
+        for n in &info.sensor_names {
+            sensor_ch.push(w.add_channel(ss, &format!("/plant/sensor/{n}"), "json", &none)?);
+        }
+        let mut meta = info.extra.clone();
+        meta.insert("rig".into(), info.rig.into());
+        meta.insert("config_path".into(), info.config_path.into());
+        meta.insert("config_sha256".into(), config_hash(info.config_text));
+        meta.insert("software_version".into(), env!("CARGO_PKG_VERSION").into());
+        w.write_metadata(&Metadata {
+            name: "amb_hil.run".into(),
+            metadata: meta,
+        })?;
+        w.attach(&Attachment {
+            log_time: 0,
+            create_time: 0,
+            name: "rig.toml".into(),
+            media_type: "application/toml".into(),
+            data: std::borrow::Cow::Borrowed(info.config_text.as_bytes()),
+        })?;
+        Ok(PlantLog {
+            w,
+            bearing_ch,
+            sensor_ch,
+            rotor_ch,
+            seq: 0,
+            buf: Vec::with_capacity(512),
+        })
+    }
+
+    fn put<T: Serialize>(&mut self, ch: u16, t_ns: u64, msg: &T) -> Result<(), String> {
+        self.buf.clear();
+        serde_json::to_writer(&mut self.buf, msg).map_err(|e| e.to_string())?;
+        self.seq = self.seq.wrapping_add(1);
+        self.w
+            .write_to_known_channel(
+                &MessageHeader {
+                    channel_id: ch,
+                    sequence: self.seq,
+                    log_time: t_ns,
+                    publish_time: t_ns,
+                },
+                &self.buf,
+            )
+            .map_err(|e| e.to_string())
+    }
+
+    /// Append one sample of every channel.
+    pub fn write(&mut self, o: &PlantOutput) -> Result<(), String> {
+        let t_ns = (o.time_s * 1e9).round() as u64;
+        self.put(
+            self.rotor_ch,
+            t_ns,
+            &RotorMsg {
+                t_s: o.time_s,
+                speed_rad_s: o.speed_rad_s,
+                speed_rpm: o.speed_rad_s * 30.0 / std::f64::consts::PI,
+                angle_rad: o.angle_rad,
+                drive_torque_n_m: o.drive_torque_n_m,
+                brake_torque_n_m: o.brake_torque_n_m,
+            },
+        )?;
+        for i in 0..self.bearing_ch.len().min(o.bearings.len()) {
+            let b = &o.bearings[i];
+            let msg = BearingMsg {
+                t_s: o.time_s,
+                x_m: b.x_m,
+                y_m: b.y_m,
+                penetration_m: b.penetration_m,
+                normal_force_n: b.normal_force_n,
+                tangential_force_n: b.tangential_force_n,
+                race_speed_rad_s: b.race_speed_rad_s,
+            };
+            self.put(self.bearing_ch[i], t_ns, &msg)?;
+        }
+        for i in 0..self.sensor_ch.len().min(o.sensors.len()) {
+            let s = o.sensors[i];
+            self.put(
+                self.sensor_ch[i],
+                t_ns,
+                &SensorMsg {
+                    t_s: o.time_s,
+                    a_m: s[0],
+                    b_m: s[1],
+                },
+            )?;
+        }
+        Ok(())
+    }
+
+    /// Write the summary section and flush.
+    pub fn finish(mut self) -> Result<W, String> {
+        self.w.finish().map_err(|e| e.to_string())?;
+        Ok(self.w.into_inner())
+    }
+}
