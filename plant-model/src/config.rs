@@ -125,7 +125,8 @@ pub struct SectionConfig {
     pub elements: usize,
     pub material: String,
     /// Mass-only material of a shrink-fit part (laminations, magnets, sleeves) that
-    /// adds mass and rotary inertia but no stiffness, from `inner` to this diameter.
+    /// adds mass and rotary inertia but no stiffness, from `outer_diameter_m` to this
+    /// diameter.
     #[serde(default)]
     pub added_mass_outer_diameter_m: Option<f64>,
     #[serde(default)]

@@ -59,6 +59,7 @@ pub fn shear_coefficient(nu: f64, inner_d: f64, outer_d: f64) -> f64 {
 /// Element matrices of one Timoshenko element in one plane, DOFs (u1, ψ1, u2, ψ2).
 /// `rho_a` and `rho_i` are mass and diametral inertia per length (they may include
 /// non-structural added mass); `ei`, `kga` are the structural section's stiffnesses.
+#[allow(clippy::type_complexity)]
 pub fn element_matrices(
     l: f64,
     ei: f64,

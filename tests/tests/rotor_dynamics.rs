@@ -140,7 +140,10 @@ impl Beam {
         let x_pos = (-b + disc) / (2.0 * a);
         // The other root via Vieta avoids cancellation: x_pos x_neg = c / a.
         let x_neg = c / (a * x_pos);
-        assert!(x_pos > 0.0 && x_neg < 0.0, "ω = {omega} is not below the cut-off");
+        assert!(
+            x_pos > 0.0 && x_neg < 0.0,
+            "ω = {omega} is not below the cut-off"
+        );
         let l1 = x_pos.sqrt();
         let l2 = (-x_neg).sqrt();
         let r1 = (kga * l1 * l1 + rho_a * w2) / (kga * l1);
@@ -174,7 +177,10 @@ impl Beam {
         let mut d_lo = self.determinant(w_lo);
         while roots.len() < n {
             let w_hi = w_lo + step;
-            assert!(w_hi < top, "ran into the cut-off before {n} roots were found");
+            assert!(
+                w_hi < top,
+                "ran into the cut-off before {n} roots were found"
+            );
             let d_hi = self.determinant(w_hi);
             if d_lo.signum() != d_hi.signum() {
                 let (mut a, mut b, mut da) = (w_lo, w_hi, d_lo);
@@ -222,10 +228,11 @@ fn det4(mut m: [[f64; 4]; 4]) -> f64 {
             det = -det;
         }
         det *= m[col][col];
-        for r in col + 1..4 {
-            let f = m[r][col] / m[col][col];
-            for c in col..4 {
-                m[r][c] -= f * m[col][c];
+        let pivot_row = m[col];
+        for row in m.iter_mut().skip(col + 1) {
+            let f = row[col] / pivot_row[col];
+            for (x, p) in row.iter_mut().zip(pivot_row).skip(col) {
+                *x -= f * p;
             }
         }
     }
@@ -255,7 +262,10 @@ fn analytic_timoshenko_solver_reduces_to_euler_bernoulli() {
     for (k, (&f, bl)) in roots.iter().zip(BETA_L).enumerate() {
         let eb = beam.euler_bernoulli_hz(bl);
         let err = rel_err(f, eb);
-        println!("solver EB limit mode {}: {f:.6} Hz vs {eb:.6} Hz, rel err {err:.2e}", k + 1);
+        println!(
+            "solver EB limit mode {}: {f:.6} Hz vs {eb:.6} Hz, rel err {err:.2e}",
+            k + 1
+        );
         // βL is given to 7 digits; the residual shear/rotary terms are ~1e-7.
         assert!(err < 2e-6, "mode {}: {f} Hz vs EB {eb} Hz", k + 1);
     }
@@ -269,7 +279,10 @@ fn free_free_timoshenko_thick_beam_matches_analytic() {
     let (rigid, bending) = fe_free_free(length, d, elements);
 
     for &f in &rigid {
-        assert!(f < 1e-3 * bending[0], "rigid-body frequency {f} Hz is not ≈ 0");
+        assert!(
+            f < 1e-3 * bending[0],
+            "rigid-body frequency {f} Hz is not ≈ 0"
+        );
     }
     for (k, &fa) in analytic.iter().enumerate() {
         let fe = bending[k];
@@ -281,10 +294,55 @@ fn free_free_timoshenko_thick_beam_matches_analytic() {
             k + 1,
             fa / eb
         );
-        assert!(err < 5e-3, "mode {}: FE {fe} Hz vs Timoshenko {fa} Hz", k + 1);
+        assert!(
+            err < 5e-3,
+            "mode {}: FE {fe} Hz vs Timoshenko {fa} Hz",
+            k + 1
+        );
         // The beam is thick enough that shear and rotary inertia matter far beyond the
         // tolerance, so this test does distinguish Timoshenko from Euler–Bernoulli.
-        assert!(fa < 0.97 * eb, "mode {}: shear effect too small to test", k + 1);
+        assert!(
+            fa < 0.97 * eb,
+            "mode {}: shear effect too small to test",
+            k + 1
+        );
+    }
+}
+
+#[test]
+fn thick_beam_fe_converges_to_analytic_timoshenko() {
+    // The element has a constant shear strain, so with shear flexibility the frequency
+    // error is O(h²): halving h divides it by 4, and the Richardson extrapolation
+    // (4 f(h/2) − f(h))/3 removes it. The extrapolated FE must hit the exact solution
+    // far below the 0.5 % tolerance (a wrong Φ, κGA or ρI term would leave an O(1) bias).
+    let (length, d) = (0.5, 0.1);
+    let analytic = Beam::solid_steel(length, d).timoshenko_free_free_hz(3);
+    let (_, coarse) = fe_free_free(length, d, 50);
+    let (_, fine) = fe_free_free(length, d, 100);
+    for (k, &fa) in analytic.iter().enumerate() {
+        let (e1, e2) = (coarse[k] - fa, fine[k] - fa);
+        let rich = (4.0 * fine[k] - coarse[k]) / 3.0;
+        let err = rel_err(rich, fa);
+        println!(
+            "thick beam mode {}: error 50 el {:.3e}, 100 el {:.3e} (ratio {:.3}), \
+             Richardson {rich:.5} Hz vs {fa:.5} Hz, rel err {err:.2e}",
+            k + 1,
+            e1 / fa,
+            e2 / fa,
+            e1 / e2
+        );
+        // Rayleigh–Ritz: the FE frequencies lie above the exact ones.
+        assert!(
+            e1 > 0.0 && e2 > 0.0,
+            "mode {}: FE below the exact value",
+            k + 1
+        );
+        assert!((3.8..4.2).contains(&(e1 / e2)), "mode {}: not O(h²)", k + 1);
+        assert!(
+            err < 1e-6,
+            "mode {}: extrapolated FE {rich} Hz vs {fa} Hz",
+            k + 1
+        );
     }
 }
 
@@ -294,13 +352,41 @@ fn free_free_slender_beam_matches_euler_bernoulli() {
     let beam = Beam::solid_steel(length, d);
     let (rigid, bending) = fe_free_free(length, d, elements);
     for &f in &rigid {
-        assert!(f < 1e-3 * bending[0], "rigid-body frequency {f} Hz is not ≈ 0");
+        assert!(
+            f < 1e-3 * bending[0],
+            "rigid-body frequency {f} Hz is not ≈ 0"
+        );
     }
     for (k, bl) in BETA_L.iter().enumerate() {
         let eb = beam.euler_bernoulli_hz(*bl);
         let err = rel_err(bending[k], eb);
-        println!("slender beam mode {}: FE {:.5} Hz, EB {eb:.5} Hz, rel err {err:.2e}", k + 1, bending[k]);
-        assert!(err < 5e-3, "mode {}: FE {} Hz vs EB {eb} Hz", k + 1, bending[k]);
+        println!(
+            "slender beam mode {}: FE {:.5} Hz, EB {eb:.5} Hz, rel err {err:.2e}",
+            k + 1,
+            bending[k]
+        );
+        assert!(
+            err < 5e-3,
+            "mode {}: FE {} Hz vs EB {eb} Hz",
+            k + 1,
+            bending[k]
+        );
+    }
+    // The remaining difference is physics (shear and rotary inertia, ~(βr)²), not
+    // discretisation: against the exact Timoshenko solution the FE is far closer.
+    let timo = beam.timoshenko_free_free_hz(3);
+    for (k, &ft) in timo.iter().enumerate() {
+        let err = rel_err(bending[k], ft);
+        println!(
+            "slender beam mode {}: FE vs Timoshenko {ft:.5} Hz, rel err {err:.2e}",
+            k + 1
+        );
+        assert!(
+            err < 5e-5,
+            "mode {}: FE {} Hz vs Timoshenko {ft} Hz",
+            k + 1,
+            bending[k]
+        );
     }
 }
 
@@ -343,8 +429,15 @@ stiffness_n_m = {k_spring:e}
             (cg - length / 2.0).abs() < 1e-12,
             "symmetric rotor: CG {cg} m"
         );
-        assert_eq!(rep.retained_modes_per_plane, 2, "rigid model keeps 2 modes per plane");
+        assert_eq!(
+            rep.retained_modes_per_plane, 2,
+            "rigid model keeps 2 modes per plane"
+        );
         assert_eq!(rep.modes.len(), 4);
+        assert_eq!(
+            rep.rigid_body_eigenvalues, 0,
+            "the springs suspend every rigid mode"
+        );
 
         let k_theta: f64 = z_springs.iter().map(|z| k_spring * (z - cg).powi(2)).sum();
         let w_cyl = (2.0 * k_spring / m).sqrt();
@@ -367,7 +460,11 @@ stiffness_n_m = {k_spring:e}
             assert!(err < 5e-3, "Ω = {speed}: {g} Hz vs {e} Hz (all: {got:?})");
         }
         for md in &rep.modes {
-            assert!(md.damping_ratio.abs() < 1e-6, "undamped rig: ζ = {}", md.damping_ratio);
+            assert!(
+                md.damping_ratio.abs() < 1e-6,
+                "undamped rig: ζ = {}",
+                md.damping_ratio
+            );
         }
 
         if speed == 0.0 {
@@ -387,8 +484,16 @@ stiffness_n_m = {k_spring:e}
         assert!(fwd.frequency_hz > bwd.frequency_hz);
         assert_eq!(fwd.whirl, Whirl::Forward, "higher conical mode {fwd:?}");
         assert_eq!(bwd.whirl, Whirl::Backward, "lower conical mode {bwd:?}");
-        assert!(fwd.whirl_ratio > 0.99, "circular forward whirl: {}", fwd.whirl_ratio);
-        assert!(bwd.whirl_ratio < -0.99, "circular backward whirl: {}", bwd.whirl_ratio);
+        assert!(
+            fwd.whirl_ratio > 0.99,
+            "circular forward whirl: {}",
+            fwd.whirl_ratio
+        );
+        assert!(
+            bwd.whirl_ratio < -0.99,
+            "circular backward whirl: {}",
+            bwd.whirl_ratio
+        );
     }
 }
 
@@ -459,4 +564,3 @@ it_kg_m2 = {it_b:e}
     // The disks are off centre, so the parallel-axis terms are exercised.
     assert!((cg - length / 2.0).abs() > 0.01);
 }
-
