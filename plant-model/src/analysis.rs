@@ -146,7 +146,12 @@ pub fn modes(
     if use_supports {
         for a in &cfg.ambs {
             if a.passive_negative_stiffness_n_m != 0.0 {
-                add_spring(&mut kk, &md.translation_row(a.node), -a.passive_negative_stiffness_n_m, None);
+                add_spring(
+                    &mut kk,
+                    &md.translation_row(a.node),
+                    -a.passive_negative_stiffness_n_m,
+                    None,
+                );
             }
         }
         for p in &cfg.passive_stiffness {
@@ -212,7 +217,10 @@ fn eigen_modes(
     classify: bool,
 ) -> Vec<Mode> {
     let n = mm.nrows();
-    let minv = mm.clone().try_inverse().unwrap_or_else(|| DMatrix::identity(n, n));
+    let minv = mm
+        .clone()
+        .try_inverse()
+        .unwrap_or_else(|| DMatrix::identity(n, n));
     let mut a = DMatrix::<f64>::zeros(2 * n, 2 * n);
     let mk = -(&minv * kk);
     let mc = -(&minv * cc);

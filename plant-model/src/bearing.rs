@@ -86,7 +86,9 @@ impl BackupBearing {
             // Slip of the rotor surface over the race (or bushing) at the contact point.
             let vt = v[0] * tx + v[1] * ty;
             let slip = match self.kind {
-                BearingKind::Rolling => vt + omega * self.sleeve_radius_m - race_speed * self.race_radius_m,
+                BearingKind::Rolling => {
+                    vt + omega * self.sleeve_radius_m - race_speed * self.race_radius_m
+                }
                 BearingKind::Bushing => vt + omega * self.sleeve_radius_m,
             };
             // 000_… eq. 3.

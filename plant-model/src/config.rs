@@ -485,7 +485,11 @@ impl RigConfig {
             let key = e.path().to_string();
             ConfigError {
                 file: file.into(),
-                key: if key == "." { "(top level)".into() } else { key },
+                key: if key == "." {
+                    "(top level)".into()
+                } else {
+                    key
+                },
                 message: one_line(&e.into_inner().to_string()),
             }
         })?;
@@ -499,7 +503,12 @@ impl RigConfig {
 
     /// Number of FE nodes of the shaft.
     pub fn node_count(&self) -> usize {
-        self.rotor.sections.iter().map(|s| s.elements).sum::<usize>() + 1
+        self.rotor
+            .sections
+            .iter()
+            .map(|s| s.elements)
+            .sum::<usize>()
+            + 1
     }
 
     /// Check physical ranges and cross references. Returns (key path, message).
@@ -731,8 +740,18 @@ impl RigConfig {
                     &format!("{kc}.line_contact.youngs_modulus_race_pa"),
                     l.youngs_modulus_race_pa,
                 );
-                v.range(&format!("{kc}.line_contact.poisson_sleeve"), l.poisson_sleeve, 0.0, 0.5);
-                v.range(&format!("{kc}.line_contact.poisson_race"), l.poisson_race, 0.0, 0.5);
+                v.range(
+                    &format!("{kc}.line_contact.poisson_sleeve"),
+                    l.poisson_sleeve,
+                    0.0,
+                    0.5,
+                );
+                v.range(
+                    &format!("{kc}.line_contact.poisson_race"),
+                    l.poisson_race,
+                    0.0,
+                    0.5,
+                );
             }
             if let Some(bs) = &c.balls {
                 if bs.balls_per_row < 3 {
@@ -742,7 +761,12 @@ impl RigConfig {
                     v.fail(&format!("{kc}.balls.rows"), "at least 1 row");
                 }
                 v.positive(&format!("{kc}.balls.ball_diameter_m"), bs.ball_diameter_m);
-                v.range(&format!("{kc}.balls.contact_angle_deg"), bs.contact_angle_deg, 0.0, 60.0);
+                v.range(
+                    &format!("{kc}.balls.contact_angle_deg"),
+                    bs.contact_angle_deg,
+                    0.0,
+                    60.0,
+                );
             }
             if let Some(m) = &c.mount {
                 v.positive(&format!("{kc}.mount.stiffness_n_m"), m.stiffness_n_m);
@@ -792,7 +816,11 @@ impl RigConfig {
                 v.positive(&format!("{k}.dynamic_load_rating_n"), c);
             }
         }
-        let mut names: Vec<&str> = self.backup_bearings.iter().map(|b| b.name.as_str()).collect();
+        let mut names: Vec<&str> = self
+            .backup_bearings
+            .iter()
+            .map(|b| b.name.as_str())
+            .collect();
         names.sort_unstable();
         if names.windows(2).any(|w| w[0] == w[1]) {
             v.fail("backup_bearings", "bearing names must be unique");
@@ -802,7 +830,10 @@ impl RigConfig {
         if let Some(s) = &d.speed_controller {
             v.non_negative("drive.speed_controller.kp_n_m_s", s.kp_n_m_s);
             v.non_negative("drive.speed_controller.ki_n_m", s.ki_n_m);
-            v.positive("drive.speed_controller.torque_limit_n_m", s.torque_limit_n_m);
+            v.positive(
+                "drive.speed_controller.torque_limit_n_m",
+                s.torque_limit_n_m,
+            );
         }
         if let Some(b) = &d.brake {
             v.non_negative("drive.brake.delay_s", b.delay_s);
@@ -859,7 +890,10 @@ impl Validator {
     }
     fn range(&mut self, key: &str, x: f64, lo: f64, hi: f64) {
         if !(x.is_finite() && x >= lo && x <= hi) {
-            self.fail(key, &format!("{x} is outside its physical range [{lo}, {hi}]"));
+            self.fail(
+                key,
+                &format!("{x} is outside its physical range [{lo}, {hi}]"),
+            );
         }
     }
     fn finish(self) -> Result<(), (String, String)> {

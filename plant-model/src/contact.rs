@@ -109,7 +109,12 @@ impl StaticCurve {
             return 0.0;
         }
         let k = self.segment(delta);
-        let (d0, d1, f0, f1) = (self.defl[k], self.defl[k + 1], self.force[k], self.force[k + 1]);
+        let (d0, d1, f0, f1) = (
+            self.defl[k],
+            self.defl[k + 1],
+            self.force[k],
+            self.force[k + 1],
+        );
         f0 + (f1 - f0) * (delta - d0) / (d1 - d0)
     }
 
@@ -134,8 +139,17 @@ impl StaticCurve {
         if f <= 0.0 {
             return 0.0;
         }
-        let k = self.force.partition_point(|&x| x <= f).saturating_sub(1).min(self.force.len() - 2);
-        let (d0, d1, f0, f1) = (self.defl[k], self.defl[k + 1], self.force[k], self.force[k + 1]);
+        let k = self
+            .force
+            .partition_point(|&x| x <= f)
+            .saturating_sub(1)
+            .min(self.force.len() - 2);
+        let (d0, d1, f0, f1) = (
+            self.defl[k],
+            self.defl[k + 1],
+            self.force[k],
+            self.force[k + 1],
+        );
         d0 + (d1 - d0) * (f - f0) / (f1 - f0)
     }
 }
@@ -293,7 +307,7 @@ mod tests {
             ..Default::default()
         };
         let s = StaticCurve::from_config(&c);
-        let d = 10e-6;
+        let d: f64 = 10e-6;
         let exact = GARGIULO_N_M2 * 8.0 * (4.76e-3 * d * d * d).sqrt();
         assert!((s.force(d) - exact).abs() / exact < 2e-3);
         assert!((s.force(2.0 * d) / s.force(d) - 2f64.powf(1.5)).abs() < 5e-3);

@@ -152,16 +152,15 @@ impl Dopri5 {
             sys.rhs(*t + h, tmp, k6);
             let ynew = &mut self.ynew;
             for i in 0..n {
-                ynew[i] = y[i]
-                    + h * (B1 * k1[i] + B3 * k3[i] + B4 * k4[i] + B5 * k5[i] + B6 * k6[i]);
+                ynew[i] =
+                    y[i] + h * (B1 * k1[i] + B3 * k3[i] + B4 * k4[i] + B5 * k5[i] + B6 * k6[i]);
             }
             sys.rhs(*t + h, ynew, k7);
             self.stats.rhs_evals += 6;
             let mut err2 = 0.0;
             for i in 0..n {
                 let e = h
-                    * (E1 * k1[i] + E3 * k3[i] + E4 * k4[i] + E5 * k5[i] + E6 * k6[i]
-                        + E7 * k7[i]);
+                    * (E1 * k1[i] + E3 * k3[i] + E4 * k4[i] + E5 * k5[i] + E6 * k6[i] + E7 * k7[i]);
                 let sc = sys.atol(i) + self.rtol * y[i].abs().max(ynew[i].abs());
                 err2 += (e / sc) * (e / sc);
             }
@@ -178,7 +177,12 @@ impl Dopri5 {
                     (0.9 * err.powf(-0.2)).clamp(0.2, 5.0)
                 };
                 // A step shortened to land on t_end does not shrink the proposal.
-                self.h = if fac < 1.0 { h * fac } else { (h * fac).max(self.h) }.min(self.max_step);
+                self.h = if fac < 1.0 {
+                    h * fac
+                } else {
+                    (h * fac).max(self.h)
+                }
+                .min(self.max_step);
                 if after_step(sys, *t, y) {
                     sys.rhs(*t, y, k1);
                     self.stats.rhs_evals += 1;

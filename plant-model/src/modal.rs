@@ -39,10 +39,7 @@ pub enum ModalError {
 pub fn free_free_modes(fe: &RotorFe) -> Result<(Vec<f64>, DMatrix<f64>), ModalError> {
     let chol = fe.m.clone().cholesky().ok_or(ModalError::MassNotPositive)?;
     let l = chol.l();
-    let linv = l
-        .clone()
-        .try_inverse()
-        .ok_or(ModalError::MassNotPositive)?;
+    let linv = l.clone().try_inverse().ok_or(ModalError::MassNotPositive)?;
     let a = &linv * &fe.k * linv.transpose();
     let a = (&a + a.transpose()) * 0.5;
     let eig = a.symmetric_eigen();

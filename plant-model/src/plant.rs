@@ -142,8 +142,11 @@ impl Model {
         let port = |node: usize| Port {
             row: modal.translation_row(node),
         };
-        let bearings: Vec<BackupBearing> =
-            cfg.backup_bearings.iter().map(BackupBearing::from_config).collect();
+        let bearings: Vec<BackupBearing> = cfg
+            .backup_bearings
+            .iter()
+            .map(BackupBearing::from_config)
+            .collect();
         let bearing_ports = bearings.iter().map(|b| port(b.node)).collect();
         let mut n = 4 * m + 2;
         let mut race_idx = Vec::new();
@@ -214,9 +217,7 @@ impl Model {
             Some(b) => match (b.torque_n_m, b.stop_time_s, b.from_speed_rpm) {
                 (Some(t), _, _) => t,
                 // Constant torque that stops the polar inertia from n in t (002_…).
-                (None, Some(t), Some(n)) => {
-                    fe.props.ip_kg_m2 * n * std::f64::consts::PI / 30.0 / t
-                }
+                (None, Some(t), Some(n)) => fe.props.ip_kg_m2 * n * std::f64::consts::PI / 30.0 / t,
                 _ => 0.0,
             },
             None => 0.0,
@@ -331,7 +332,9 @@ impl Model {
             let (pp, _) = self.pedestal_state(b, y);
             let rx = p.dot(&y[..m]) - pp[0];
             let ry = p.dot(&y[m..2 * m]) - pp[1];
-            e += bb.curve.potential((rx * rx + ry * ry).sqrt() - bb.clearance_m);
+            e += bb
+                .curve
+                .potential((rx * rx + ry * ry).sqrt() - bb.clearance_m);
             if let Some(ped) = &self.pedestals[b] {
                 let c = &ped.cfg;
                 e += 0.5 * c.mass_kg * (y[ped.idx + 2].powi(2) + y[ped.idx + 3].powi(2));
@@ -390,12 +393,12 @@ impl System for Model {
                 dy[ped.idx] = pv[0];
                 dy[ped.idx + 1] = pv[1];
                 dy[ped.idx + 2] =
-                    (-pc.stiffness_x_n_m * pp[0] - pc.damping_x_n_s_m * pv[0] - c.fx_n) / pc.mass_kg;
-                dy[ped.idx + 3] = (-pc.stiffness_y_n_m * pp[1]
-                    - pc.damping_y_n_s_m * pv[1]
-                    - c.fy_n)
-                    / pc.mass_kg
-                    - self.gravity;
+                    (-pc.stiffness_x_n_m * pp[0] - pc.damping_x_n_s_m * pv[0] - c.fx_n)
+                        / pc.mass_kg;
+                dy[ped.idx + 3] =
+                    (-pc.stiffness_y_n_m * pp[1] - pc.damping_y_n_s_m * pv[1] - c.fy_n)
+                        / pc.mass_kg
+                        - self.gravity;
             }
             self.contacts[b] = c;
         }
@@ -442,9 +445,9 @@ impl System for Model {
             }
             dy[i] = vx[i];
             dy[m + i] = vy[i];
-            dy[2 * m + i] = (self.modal_fx[i] - md.damping[i] * vx[i] - md.stiffness[i] * ex[i]
-                - omega * gy)
-                / md.mass[i];
+            dy[2 * m + i] =
+                (self.modal_fx[i] - md.damping[i] * vx[i] - md.stiffness[i] * ex[i] - omega * gy)
+                    / md.mass[i];
             dy[3 * m + i] = (self.modal_fy[i] - md.damping[i] * vy[i] - md.stiffness[i] * ey[i]
                 + omega * gx)
                 / md.mass[i];
@@ -536,16 +539,29 @@ impl Plant {
     /// Advance by `dt` with `input` held. Errors only if the integrator cannot proceed.
     pub fn step(&mut self, dt: f64, input: &PlantInput) -> Result<&PlantOutput, StepError> {
         if *input != self.model.input {
-            self.model.input.clone_from(input);
+            // Field by field: a derived `clone_from` would allocate a new Vec.
+            let mine = &mut self.model.input;
+            // AMBs beyond the configured ones are ignored, missing ones give no force.
+            for (i, f) in mine.amb_force_n.iter_mut().enumerate() {
+                *f = input.amb_force_n.get(i).copied().unwrap_or([0.0; 2]);
+            }
+            mine.drive_enabled = input.drive_enabled;
+            mine.speed_setpoint_rad_s = input.speed_setpoint_rad_s;
+            mine.brake_engaged = input.brake_engaged;
             self.integ.invalidate();
         }
         let t_end = self.t + dt;
         let peaks = &mut self.out.bearings;
-        self.integ
-            .integrate(&mut self.model, &mut self.t, &mut self.y, t_end, |model, _t, _y| {
+        self.integ.integrate(
+            &mut self.model,
+            &mut self.t,
+            &mut self.y,
+            t_end,
+            |model, _t, _y| {
                 let mut changed = false;
                 for (b, c) in model.contacts.iter().enumerate() {
-                    peaks[b].peak_normal_force_n = peaks[b].peak_normal_force_n.max(c.normal_force_n);
+                    peaks[b].peak_normal_force_n =
+                        peaks[b].peak_normal_force_n.max(c.normal_force_n);
                     if c.penetration_m > 0.0 {
                         if model.latched[b].is_none() {
                             model.latched[b] = Some(c.penetration_rate_m_s);
@@ -557,7 +573,8 @@ impl Plant {
                     }
                 }
                 changed
-            })?;
+            },
+        )?;
         self.refresh_output();
         Ok(&self.out)
     }

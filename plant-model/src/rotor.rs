@@ -147,7 +147,9 @@ impl RotorFe {
             let kga = shear_coefficient(mat.poisson_ratio, d_i, d_o) * shear_mod * area;
             let mut rho_a = mat.density_kg_m3 * area;
             let mut rho_i = mat.density_kg_m3 * i_area;
-            if let (Some(d_add), Some(name)) = (s.added_mass_outer_diameter_m, &s.added_mass_material) {
+            if let (Some(d_add), Some(name)) =
+                (s.added_mass_outer_diameter_m, &s.added_mass_material)
+            {
                 if let Some(am) = r.materials.get(name) {
                     rho_a += am.density_kg_m3 * pi / 4.0 * (d_add * d_add - d_o * d_o);
                     rho_i += am.density_kg_m3 * pi / 64.0 * (d_add.powi(4) - d_o.powi(4));

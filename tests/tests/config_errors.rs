@@ -11,7 +11,10 @@ fn base() -> String {
 /// Replace the first occurrence of `from` (which must exist) in the fixture config.
 fn mutate(from: &str, to: &str) -> String {
     let b = base();
-    assert!(b.contains(from), "fixture text `{from}` not in minimal-rig.toml");
+    assert!(
+        b.contains(from),
+        "fixture text `{from}` not in minimal-rig.toml"
+    );
     b.replacen(from, to, 1)
 }
 
@@ -21,7 +24,11 @@ fn expect_err(text: &str, key: &str, msg: &str) {
         Err(e) => {
             let s = e.to_string();
             assert!(s.starts_with("bad.toml: "), "{s}");
-            assert!(e.key.contains(key), "key `{}` should name `{key}` ({s})", e.key);
+            assert!(
+                e.key.contains(key),
+                "key `{}` should name `{key}` ({s})",
+                e.key
+            );
             assert!(s.contains(msg), "message should say `{msg}`: {s}");
         }
     }
@@ -35,7 +42,10 @@ fn the_fixture_is_valid() {
 #[test]
 fn unknown_key() {
     expect_err(
-        &mutate("radial_clearance_m = 0.09e-3", "radial_clearance_m = 0.09e-3\nclearence_m = 1.0"),
+        &mutate(
+            "radial_clearance_m = 0.09e-3",
+            "radial_clearance_m = 0.09e-3\nclearence_m = 1.0",
+        ),
         "backup_bearings[0]",
         "unknown field `clearence_m`",
     );
@@ -43,7 +53,11 @@ fn unknown_key() {
 
 #[test]
 fn negative_mass() {
-    expect_err(&mutate("mass_kg = 1.2", "mass_kg = -1.2"), "rotor.disks[0].mass_kg", "zero or positive");
+    expect_err(
+        &mutate("mass_kg = 1.2", "mass_kg = -1.2"),
+        "rotor.disks[0].mass_kg",
+        "zero or positive",
+    );
 }
 
 #[test]
@@ -54,7 +68,10 @@ fn value_out_of_physical_range() {
         "outside its physical range",
     );
     expect_err(
-        &mutate("coefficient_of_restitution = 0.75", "coefficient_of_restitution = 1.5"),
+        &mutate(
+            "coefficient_of_restitution = 0.75",
+            "coefficient_of_restitution = 1.5",
+        ),
         "backup_bearings[0].damping.coefficient_of_restitution",
         "outside its physical range",
     );
@@ -63,7 +80,10 @@ fn value_out_of_physical_range() {
 #[test]
 fn backup_clearance_not_smaller_than_the_amb_air_gap() {
     expect_err(
-        &mutate("radial_clearance_m = 0.09e-3", "radial_clearance_m = 0.6e-3"),
+        &mutate(
+            "radial_clearance_m = 0.09e-3",
+            "radial_clearance_m = 0.6e-3",
+        ),
         "backup_bearings[0].radial_clearance_m",
         "not smaller than the smallest AMB air gap",
     );
@@ -86,23 +106,43 @@ fn wrong_type_and_syntax() {
         "invalid type",
     );
     expect_err(&mutate("[rig]", "[rig"), "(syntax)", "");
-    expect_err(&mutate("orientation = \"horizontal\"", "orientation = \"sideways\""), "rig.orientation", "unknown variant");
+    expect_err(
+        &mutate("orientation = \"horizontal\"", "orientation = \"sideways\""),
+        "rig.orientation",
+        "unknown variant",
+    );
 }
 
 #[test]
 fn missing_required_and_inconsistent_parts() {
-    expect_err(&mutate("top_speed_rpm = 30000.0", ""), "rig", "missing field `top_speed_rpm`");
-    expect_err(&mutate("material = \"steel\"", "material = \"unobtainium\""), "rotor.sections[0].material", "unknown material");
+    expect_err(
+        &mutate("top_speed_rpm = 30000.0", ""),
+        "rig",
+        "missing field `top_speed_rpm`",
+    );
+    expect_err(
+        &mutate("material = \"steel\"", "material = \"unobtainium\""),
+        "rotor.sections[0].material",
+        "unknown material",
+    );
     expect_err(
         &mutate("hard_stop_stiffness_n_m = 8.8e7", ""),
         "backup_bearings[0].stiffness.mount",
         "go together",
     );
-    expect_err(&mutate("kind = \"rolling\"", "kind = \"bushing\""), "backup_bearings[0].race", "bushing has no spinning race");
+    expect_err(
+        &mutate("kind = \"rolling\"", "kind = \"bushing\""),
+        "backup_bearings[0].race",
+        "bushing has no spinning race",
+    );
 }
 
 #[test]
 fn missing_file_names_the_file() {
     let e = RigConfig::load(std::path::Path::new("/nonexistent/rig.toml")).unwrap_err();
-    assert!(e.to_string().starts_with("/nonexistent/rig.toml: (file): cannot read"), "{e}");
+    assert!(
+        e.to_string()
+            .starts_with("/nonexistent/rig.toml: (file): cannot read"),
+        "{e}"
+    );
 }

@@ -43,7 +43,11 @@ fn python_mcap_reads_the_drop_file() {
     let file = dir.join("drop.mcap");
     std::fs::write(&file, &bytes).unwrap();
     let script = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("python/read_drop_mcap.py");
-    let out = Command::new("python3").arg(&script).arg(&file).output().expect("python3 must be installed");
+    let out = Command::new("python3")
+        .arg(&script)
+        .arg(&file)
+        .output()
+        .expect("python3 must be installed");
     let _ = std::fs::remove_dir_all(&dir);
     assert!(
         out.status.success(),
@@ -70,8 +74,17 @@ fn python_mcap_reads_the_drop_file() {
     // 1750 Hz it still catches most of it.
     for b in &summary.bearings {
         let sampled = v["peak_normal_force_n"][&b.name].as_f64().unwrap();
-        assert!(sampled <= b.peak_normal_force_n * (1.0 + 1e-12), "{}", b.name);
-        assert!(sampled > 0.3 * b.peak_normal_force_n, "{}: {sampled} vs {}", b.name, b.peak_normal_force_n);
+        assert!(
+            sampled <= b.peak_normal_force_n * (1.0 + 1e-12),
+            "{}",
+            b.name
+        );
+        assert!(
+            sampled > 0.3 * b.peak_normal_force_n,
+            "{}: {sampled} vs {}",
+            b.name,
+            b.peak_normal_force_n
+        );
     }
 }
 
@@ -80,7 +93,10 @@ fn same_config_gives_the_same_bytes() {
     let (a, _) = simulate();
     let (b, _) = simulate();
     assert!(a.len() > 10_000);
-    assert!(a == b, "two runs of the same drop wrote different MCAP bytes");
+    assert!(
+        a == b,
+        "two runs of the same drop wrote different MCAP bytes"
+    );
 }
 
 #[test]

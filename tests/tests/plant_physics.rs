@@ -136,7 +136,10 @@ fn static_sag_is_weight_over_stiffness() {
     let expected = m * G / 2.0 / 1.0e7;
     for b in &o.bearings {
         let sag = -b.y_m - rig.clearance;
-        assert!((sag - expected).abs() / expected < 0.01, "sag {sag:e} vs W/k {expected:e}");
+        assert!(
+            (sag - expected).abs() / expected < 0.01,
+            "sag {sag:e} vs W/k {expected:e}"
+        );
         assert!((b.normal_force_n - m * G / 2.0).abs() / (m * G) < 0.01);
         assert!(b.x_m.abs() < 1e-9);
     }
@@ -175,7 +178,10 @@ fn rocking_in_the_clearance_is_a_pendulum() {
     let f = periods / (crossings[crossings.len() - 1] - crossings[0]);
     // Amplitude correction of a pendulum: f ≈ f0 (1 − φ0²/16).
     let f0 = (G / r).sqrt() / (2.0 * std::f64::consts::PI) * (1.0 - phi0 * phi0 / 16.0);
-    assert!((f - f0).abs() / f0 < 0.01, "rocking {f:.3} Hz vs pendulum {f0:.3} Hz");
+    assert!(
+        (f - f0).abs() / f0 < 0.01,
+        "rocking {f:.3} Hz vs pendulum {f0:.3} Hz"
+    );
 }
 
 /// Free-flight speed before and after one impact of a rotor moving along +x, no gravity.
@@ -201,14 +207,21 @@ fn measure_restitution(rig: &TestRig, v0: f64) -> f64 {
             after.push((o.time_s, b.x_m));
         }
     });
-    assert!(contact_seen && after.len() == 20, "contact {contact_seen}, {} samples after", after.len());
+    assert!(
+        contact_seen && after.len() == 20,
+        "contact {contact_seen}, {} samples after",
+        after.len()
+    );
     let speed = |v: &[(f64, f64)]| {
         let (a, b) = (v[v.len() - 11], v[v.len() - 1]);
         (b.1 - a.1) / (b.0 - a.0)
     };
     let v_in = speed(&xs);
     let v_out = speed(&after);
-    assert!((v_in - v0).abs() / v0 < 1e-6, "free flight must be uniform: {v_in}");
+    assert!(
+        (v_in - v0).abs() / v0 < 1e-6,
+        "free flight must be uniform: {v_in}"
+    );
     -v_out / v_in
 }
 
@@ -227,7 +240,10 @@ fn single_impact_reproduces_the_coefficient_of_restitution() {
             ..Default::default()
         };
         let got = measure_restitution(&rig, v0);
-        assert!((got - e).abs() / e < 0.05, "e = {e}, v0 = {v0}: measured {got}");
+        assert!(
+            (got - e).abs() / e < 0.05,
+            "e = {e}, v0 = {v0}: measured {got}"
+        );
     }
 }
 
@@ -278,7 +294,12 @@ fn energy_is_conserved_without_friction_and_damping() {
     assert!((lateral - expected_lateral).abs() / expected_lateral < 1e-9);
     assert!(contacts >= 10, "only {contacts} impacts in 1 s");
     eprintln!("energy drift {:.3e} of {:.3e} J lateral", worst, lateral);
-    assert!(worst / lateral < 1e-3, "energy drift {:.3e} of {:.3e} J", worst, lateral);
+    assert!(
+        worst / lateral < 1e-3,
+        "energy drift {:.3e} of {:.3e} J",
+        worst,
+        lateral
+    );
 }
 
 fn expander_peaks(max_step: f64, rtol: f64) -> Vec<f64> {
@@ -292,7 +313,11 @@ fn expander_peaks(max_step: f64, rtol: f64) -> Vec<f64> {
         velocity_m_s: [0.0; 2],
     });
     run(&mut p, 0.1, 5000.0, |_| {});
-    p.output().bearings.iter().map(|b| b.peak_normal_force_n).collect()
+    p.output()
+        .bearings
+        .iter()
+        .map(|b| b.peak_normal_force_n)
+        .collect()
 }
 
 #[test]

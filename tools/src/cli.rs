@@ -11,7 +11,11 @@ use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 #[derive(Parser, Debug)]
-#[command(name = "amb", version, about = "amb-hil: AMB controller, co-simulated rig and backup-bearing drop tests")]
+#[command(
+    name = "amb",
+    version,
+    about = "amb-hil: AMB controller, co-simulated rig and backup-bearing drop tests"
+)]
 struct Cli {
     #[command(subcommand)]
     cmd: Cmd,
@@ -81,7 +85,11 @@ pub fn main() -> ExitCode {
         Ok(c) => c,
         Err(e) => {
             let _ = e.print();
-            return if e.use_stderr() { ExitCode::from(2) } else { ExitCode::SUCCESS };
+            return if e.use_stderr() {
+                ExitCode::from(2)
+            } else {
+                ExitCode::SUCCESS
+            };
         }
     };
     let r = match cli.cmd {
@@ -94,7 +102,16 @@ pub fn main() -> ExitCode {
             rate,
             coast,
             drive_hold,
-        } => cmd_sim(&rig, speed, from.as_deref(), duration, &out, rate, !coast, drive_hold),
+        } => cmd_sim(
+            &rig,
+            speed,
+            from.as_deref(),
+            duration,
+            &out,
+            rate,
+            !coast,
+            drive_hold,
+        ),
         Cmd::Modes {
             rig,
             speed,
@@ -167,7 +184,10 @@ fn cmd_sim(
     let mut extra = BTreeMap::new();
     extra.insert("kind".into(), "open-loop drop".into());
     extra.insert("drop_speed_rpm".into(), format!("{speed_rpm}"));
-    extra.insert("start_x_y_vx_vy".into(), format!("{},{},{},{}", f[0], f[1], f[2], f[3]));
+    extra.insert(
+        "start_x_y_vx_vy".into(),
+        format!("{},{},{},{}", f[0], f[1], f[2], f[3]),
+    );
     extra.insert("duration_s".into(), format!("{duration}"));
     extra.insert("sample_rate_hz".into(), format!("{rate}"));
     extra.insert("brake".into(), format!("{brake}"));
@@ -188,8 +208,17 @@ fn cmd_sim(
 }
 
 fn print_summary(s: &DropSummary, out: &Path) {
-    println!("drop on {}: {:.0} rpm -> {:.0} rpm in {:.3} s simulated", s.rig, s.initial_speed_rad_s / RPM, s.final_speed_rad_s / RPM, s.simulated_s);
-    println!("{:<20} {:>14} {:>18} {:>14} {:>16}", "bearing", "peak F_N [N]", "max displ. [mm]", "clear. [mm]", "race end [rpm]");
+    println!(
+        "drop on {}: {:.0} rpm -> {:.0} rpm in {:.3} s simulated",
+        s.rig,
+        s.initial_speed_rad_s / RPM,
+        s.final_speed_rad_s / RPM,
+        s.simulated_s
+    );
+    println!(
+        "{:<20} {:>14} {:>18} {:>14} {:>16}",
+        "bearing", "peak F_N [N]", "max displ. [mm]", "clear. [mm]", "race end [rpm]"
+    );
     for b in &s.bearings {
         println!(
             "{:<20} {:>14.1} {:>18.4} {:>14.4} {:>16.0}",
@@ -212,34 +241,61 @@ fn print_summary(s: &DropSummary, out: &Path) {
     println!("wrote {}", out.display());
 }
 
-fn cmd_modes(rig: &Path, speed_rpm: f64, free_free: bool, json: bool, max: usize) -> Result<(), String> {
+fn cmd_modes(
+    rig: &Path,
+    speed_rpm: f64,
+    free_free: bool,
+    json: bool,
+    max: usize,
+) -> Result<(), String> {
     let (cfg, _) = load(rig)?;
     if !speed_rpm.is_finite() || speed_rpm.abs() > 1e6 {
         return Err(format!("--speed {speed_rpm} rpm is not a usable speed"));
     }
-    let supports = if free_free { Supports::FreeFree } else { Supports::BackupBearings };
-    let mut rep = analysis::modes(&cfg, speed_rpm * RPM, supports).map_err(|e| format!("{}: {e}", rig.display()))?;
+    let supports = if free_free {
+        Supports::FreeFree
+    } else {
+        Supports::BackupBearings
+    };
+    let mut rep = analysis::modes(&cfg, speed_rpm * RPM, supports)
+        .map_err(|e| format!("{}: {e}", rig.display()))?;
     rep.modes.truncate(max);
     if json {
-        println!("{}", serde_json::to_string_pretty(&rep).map_err(|e| e.to_string())?);
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&rep).map_err(|e| e.to_string())?
+        );
         return Ok(());
     }
-    println!("rig {} at {:.0} rpm, supports: {}", rep.rig, rep.speed_rpm, rep.supports);
+    println!(
+        "rig {} at {:.0} rpm, supports: {}",
+        rep.rig, rep.speed_rpm, rep.supports
+    );
     println!(
         "rotor: mass {:.3} kg, Ip {:.5} kg m^2, It {:.5} kg m^2 (about CG), CG {:.4} m from node 0, length {:.4} m, {} modes per plane",
         rep.mass_kg, rep.ip_kg_m2, rep.it_kg_m2, rep.cg_m, rep.length_m, rep.retained_modes_per_plane
     );
     if rep.rigid_body_eigenvalues > 0 {
-        println!("{} zero eigenvalues: free rigid-body motion (translation and tilt, both planes)", rep.rigid_body_eigenvalues);
+        println!(
+            "{} zero eigenvalues: free rigid-body motion (translation and tilt, both planes)",
+            rep.rigid_body_eigenvalues
+        );
     }
-    println!("{:>4} {:>12} {:>12} {:>10} {:>9}", "#", "f [Hz]", "f_n [Hz]", "zeta", "whirl");
+    println!(
+        "{:>4} {:>12} {:>12} {:>10} {:>9}",
+        "#", "f [Hz]", "f_n [Hz]", "zeta", "whirl"
+    );
     for (i, m) in rep.modes.iter().enumerate() {
         let whirl = match m.whirl {
             Whirl::Forward => "forward",
             Whirl::Backward => "backward",
             Whirl::None => "-",
         };
-        let kind = if m.eigenvalue_im.abs() < 1e-9 && m.eigenvalue_re > 1e-6 { " (divergent: negative stiffness)" } else { "" };
+        let kind = if m.eigenvalue_im.abs() < 1e-9 && m.eigenvalue_re > 1e-6 {
+            " (divergent: negative stiffness)"
+        } else {
+            ""
+        };
         println!(
             "{:>4} {:>12.2} {:>12.2} {:>10.4} {:>9}{}",
             i + 1,
@@ -258,7 +314,10 @@ fn cmd_bench(rigs: &Path, quick: bool) -> Result<(), String> {
     if !quick {
         cases.push(("motor-9t.toml", 6420.0, 19.0, true));
     }
-    println!("{:<16} {:>10} {:>10} {:>10} {:>8} {:>10}", "rig", "speed", "sim [s]", "wall [s]", "RTF", "steps");
+    println!(
+        "{:<16} {:>10} {:>10} {:>10} {:>8} {:>10}",
+        "rig", "speed", "sim [s]", "wall [s]", "RTF", "steps"
+    );
     for (file, rpm, dur, brake) in cases {
         let path = rigs.join(file);
         let (cfg, _) = load(&path)?;

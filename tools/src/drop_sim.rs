@@ -69,7 +69,10 @@ impl DropSpec {
     pub fn validate(&self, cfg: &RigConfig) -> Result<(), DropError> {
         let bad = |m: String| Err(DropError::Spec(m));
         if !(self.duration_s.is_finite() && self.duration_s > 0.0 && self.duration_s <= 3600.0) {
-            return bad(format!("duration {} s must be in (0, 3600]", self.duration_s));
+            return bad(format!(
+                "duration {} s must be in (0, 3600]",
+                self.duration_s
+            ));
         }
         if !(self.output_rate_hz.is_finite()
             && self.output_rate_hz >= MIN_OUTPUT_RATE_HZ

@@ -113,7 +113,8 @@ pub fn config_hash(text: &str) -> String {
 
 impl FileLog {
     pub fn create(path: &Path, info: &RunInfo) -> Result<FileLog, String> {
-        let f = File::create(path).map_err(|e| format!("{}: cannot create: {e}", path.display()))?;
+        let f =
+            File::create(path).map_err(|e| format!("{}: cannot create: {e}", path.display()))?;
         PlantLog::new(BufWriter::new(f), info).map_err(|e| format!("{}: {e}", path.display()))
     }
 }

@@ -1,0 +1,54 @@
+#!/usr/bin/env bash
+# Run every test of amb-hil on a Debian machine with the Rust toolchain.
+# Installs what the tests need when it is missing: Debian packages (apt-get update
+# first) and the Python peers used by the interop tests (mcap, cantools, python-can).
+set -euo pipefail
+cd "$(dirname "$0")/.."
+
+SUDO=""
+if [ "$(id -u)" -ne 0 ] && command -v sudo >/dev/null 2>&1; then SUDO="sudo"; fi
+
+# Debian packages: python3 and pip for the peer checks, a C compiler for zstd-sys.
+APT_PACKAGES=(python3 python3-pip gcc)
+missing=()
+for p in "${APT_PACKAGES[@]}"; do
+  dpkg -s "$p" >/dev/null 2>&1 || missing+=("$p")
+done
+# A python3 or gcc that is not from Debian (pyenv, rustup images) counts as present.
+if [ ${#missing[@]} -gt 0 ]; then
+  still=()
+  for p in "${missing[@]}"; do
+    case "$p" in
+      python3) command -v python3 >/dev/null 2>&1 || still+=("$p") ;;
+      python3-pip) python3 -m pip --version >/dev/null 2>&1 || still+=("$p") ;;
+      gcc) command -v cc >/dev/null 2>&1 || still+=("$p") ;;
+      *) still+=("$p") ;;
+    esac
+  done
+  missing=("${still[@]+"${still[@]}"}")
+fi
+if [ ${#missing[@]} -gt 0 ]; then
+  echo "installing Debian packages: ${missing[*]}"
+  $SUDO apt-get update
+  DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y --no-install-recommends "${missing[@]}"
+fi
+
+if ! python3 -c "import mcap, cantools, can" >/dev/null 2>&1; then
+  echo "installing Python peers: mcap cantools python-can"
+  python3 -m pip install --quiet mcap cantools python-can 2>/dev/null \
+    || python3 -m pip install --quiet --break-system-packages mcap cantools python-can
+fi
+
+for comp in rustfmt clippy; do
+  if ! cargo "${comp/rustfmt/fmt}" --version >/dev/null 2>&1; then
+    rustup component add "$comp"
+  fi
+done
+
+echo "== cargo fmt --check"
+cargo fmt --all -- --check
+echo "== cargo clippy -D warnings"
+cargo clippy --workspace --all-targets --release -- -D warnings
+echo "== cargo test (release: the physics tests integrate real drops)"
+cargo test --workspace --release
+echo "all tests passed"
