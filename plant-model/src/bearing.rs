@@ -118,7 +118,8 @@ impl BackupBearing {
         let n_rpm = race_speed.abs() * 60.0 / (2.0 * std::f64::consts::PI);
         let nu_n = d.viscosity_mm2_s * n_rpm;
         let m0_nmm = if nu_n >= 2000.0 {
-            d.f0 * nu_n.powf(2.0 / 3.0) * dm_mm.powi(3) * 1e-7
+            // x^(2/3) as cbrt(x)²: the same value, a fraction of powf's cost.
+            d.f0 * nu_n.cbrt().powi(2) * dm_mm.powi(3) * 1e-7
         } else {
             160e-7 * d.f0 * dm_mm.powi(3)
         } * d.bearings as f64;

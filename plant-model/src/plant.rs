@@ -100,7 +100,8 @@ pub struct Model {
     lin_ports: Vec<(Port, f64)>,
     amb_ports: Vec<Port>,
     sensor_ports: Vec<(Port, f64)>,
-    unbalance: Vec<(Port, f64, f64)>,
+    /// (port, mass·radius, (sin φ, cos φ)).
+    unbalance: Vec<(Port, f64, (f64, f64))>,
     gravity_modal_y: Vec<f64>,
     gravity: f64,
     aero: f64,
@@ -184,10 +185,10 @@ impl Model {
             .iter()
             .map(|s| (port(s.node), s.axis_angle_deg.to_radians()))
             .collect();
-        let mut unbalance: Vec<(Port, f64, f64)> = cfg
+        let mut unbalance: Vec<(Port, f64, (f64, f64))> = cfg
             .unbalance
             .iter()
-            .map(|u| (port(u.node), u.mass_radius_kg_m, u.phase_deg.to_radians()))
+            .map(|u| (port(u.node), u.mass_radius_kg_m, u.phase_deg.to_radians().sin_cos()))
             .collect();
         if let Some(g) = &cfg.unbalance_grade {
             // ISO 21940-11: e_per = G / Ω_service; U_total = M · e_per.
@@ -200,7 +201,7 @@ impl Model {
             };
             let sum: f64 = shares.iter().sum();
             for (node, s) in g.nodes.iter().zip(&shares) {
-                unbalance.push((port(*node), total * s / sum, g.phase_deg.to_radians()));
+                unbalance.push((port(*node), total * s / sum, g.phase_deg.to_radians().sin_cos()));
             }
         }
         let gravity = match cfg.rig.orientation {
@@ -425,8 +426,10 @@ impl System for Model {
         self.last_drive_torque = drive;
         self.last_brake_torque = brake;
         // Unbalance: F = U (Ω² [cos, sin] + Ω̇ [sin, −cos]) of the angle θ + φ.
-        for (p, u, phase) in &self.unbalance {
-            let (s, c) = (theta + phase).sin_cos();
+        let (st, ct) = theta.sin_cos();
+        for (p, u, (sp, cp)) in &self.unbalance {
+            // sin/cos of θ + φ from those of θ and the precomputed phase.
+            let (s, c) = (st * cp + ct * sp, ct * cp - st * sp);
             let fx = u * (omega * omega * c + omega_dot * s);
             let fy = u * (omega * omega * s - omega_dot * c);
             for i in 0..m {
