@@ -1,8 +1,26 @@
-//! Backup bearings at run time: geometry of the contact, normal force through the
-//! static chain with Hunt–Crossley damping, friction, and the inner race's drag.
+//! Backup bearings at run time: the geometry of each contact, normal force through the
+//! static chain with Hunt–Crossley damping, friction, and the drag of what spins.
+//!
+//! A bearing has one or more *contacts*. A rolling-element bearing and a bushing have
+//! one (sleeve against inner race or bushing); a planetary bearing has one per unit
+//! (sleeve against roller). A contact may carry a spin degree of freedom: the inner
+//! race, or the unit's roller.
 
-use crate::config::{BackupBearingConfig, BearingKind, DragConfig};
+use crate::config::{BackupBearingConfig, BearingKind, DragConfig, Orbit, RotorSide};
 use crate::contact::{friction_sat, Damping, StaticCurve};
+
+/// Planetary geometry (000_… section 5, Fig. 3).
+#[derive(Debug, Clone)]
+pub struct Planetary {
+    pub roller_radius_m: f64,
+    pub roller_inertia: f64,
+    pub orbit: Orbit,
+    pub side: RotorSide,
+    /// Unit directions u_j from the bearing centre.
+    pub dirs: Vec<[f64; 2]>,
+    /// Distance of the roller centres from the bearing centre.
+    pub centre_distance_m: f64,
+}
 
 /// Compiled bearing parameters (immutable during a run).
 #[derive(Debug, Clone)]
@@ -11,16 +29,21 @@ pub struct BackupBearing {
     pub node: usize,
     pub kind: BearingKind,
     pub clearance_m: f64,
+    /// Contact radius on the rotor (sleeve outer radius; bore radius of an outer rotor).
     pub sleeve_radius_m: f64,
-    /// Inner-race contact radius = sleeve radius + clearance.
+    /// Inner-race contact radius = sleeve radius + clearance (rolling bearings).
     pub race_radius_m: f64,
     pub mu: f64,
+    /// Static force–deflection curve of one contact (one unit for a planetary bearing).
     pub curve: StaticCurve,
     pub damping: Damping,
-    pub race_inertia: Option<f64>,
+    /// Inertia of the spinning part of each contact (race or roller), if any.
+    pub spin_inertia: Option<f64>,
     pub drag: Option<DragConfig>,
+    pub planetary: Option<Planetary>,
     pub static_load_rating_n: Option<f64>,
     pub dynamic_load_rating_n: Option<f64>,
+    pub allowed_displacement_m: Option<f64>,
 }
 
 /// What one contact evaluation yields (force on the rotor, plant frame).
@@ -32,14 +55,50 @@ pub struct ContactResult {
     pub tangential_force_n: f64,
     pub fx_n: f64,
     pub fy_n: f64,
+    /// Unit normal along which the contact pushes the rotor.
+    pub nx: f64,
+    pub ny: f64,
     /// Torque on the rotor about its spin axis.
     pub rotor_torque_n_m: f64,
-    /// Net torque on the race (friction minus drag).
-    pub race_torque_n_m: f64,
+    /// Net torque on the contact's spinning part (friction minus drag).
+    pub spin_torque_n_m: f64,
 }
 
 impl BackupBearing {
     pub fn from_config(c: &BackupBearingConfig) -> BackupBearing {
+        let planetary = c.planetary.as_ref().map(|p| {
+            let n = p.units as usize;
+            let dirs = (0..n)
+                .map(|j| {
+                    let a = p.angle_offset_deg.to_radians()
+                        + 2.0 * std::f64::consts::PI * j as f64 / n as f64;
+                    [a.cos(), a.sin()]
+                })
+                .collect();
+            let centre_distance_m = match p.rotor_side {
+                RotorSide::Inner => c.sleeve_radius_m + c.radial_clearance_m + p.roller_radius_m,
+                RotorSide::Outer => c.sleeve_radius_m - c.radial_clearance_m - p.roller_radius_m,
+            };
+            Planetary {
+                roller_radius_m: p.roller_radius_m,
+                roller_inertia: p.roller_inertia_kg_m2,
+                orbit: p.orbit,
+                side: p.rotor_side,
+                dirs,
+                centre_distance_m,
+            }
+        });
+        let (spin_inertia, drag) = match c.kind {
+            BearingKind::Rolling => (
+                c.race.as_ref().map(|r| r.inertia_kg_m2),
+                c.race.as_ref().and_then(|r| r.drag.clone()),
+            ),
+            BearingKind::Bushing => (None, None),
+            BearingKind::Planetary => (
+                c.planetary.as_ref().map(|p| p.roller_inertia_kg_m2),
+                c.planetary.as_ref().and_then(|p| p.roller_drag.clone()),
+            ),
+        };
         BackupBearing {
             name: c.name.clone(),
             node: c.node,
@@ -50,72 +109,145 @@ impl BackupBearing {
             mu: c.friction_coefficient,
             curve: StaticCurve::from_config(&c.stiffness),
             damping: Damping::from_config(&c.damping),
-            race_inertia: c.race.as_ref().map(|r| r.inertia_kg_m2),
-            drag: c.race.as_ref().and_then(|r| r.drag.clone()),
+            spin_inertia,
+            drag,
+            planetary,
             static_load_rating_n: c.static_load_rating_n,
             dynamic_load_rating_n: c.dynamic_load_rating_n,
+            allowed_displacement_m: c.allowed_displacement_m,
         }
     }
 
-    /// Evaluate the contact for the rotor's relative position `r` and velocity `v`
-    /// (rotor minus pedestal, at the bearing plane), spin speed Ω and race speed ω_r.
-    /// `latched` is the impact speed of a contact already in progress.
+    /// Number of contacts: 1, or the number of planetary units.
+    pub fn contacts(&self) -> usize {
+        self.planetary.as_ref().map_or(1, |p| p.dirs.len())
+    }
+
+    /// Radius of the spinning part at the contact (race bore or roller), for surface speeds.
+    pub fn spin_radius_m(&self) -> f64 {
+        match &self.planetary {
+            Some(p) => p.roller_radius_m,
+            None => self.race_radius_m,
+        }
+    }
+
+    /// Evaluate contact `j` for the rotor's relative position `r` and velocity `v`
+    /// (rotor minus pedestal, at the bearing plane), spin speed Ω and the contact's
+    /// spin speed. `latched` is the impact speed of a contact already in progress.
     #[inline]
     pub fn evaluate(
         &self,
+        j: usize,
         r: [f64; 2],
         v: [f64; 2],
         omega: f64,
-        race_speed: f64,
+        spin: f64,
         latched: Option<f64>,
     ) -> ContactResult {
-        let e = (r[0] * r[0] + r[1] * r[1]).sqrt();
-        let pen = e - self.clearance_m;
+        // Geometry: penetration δ, the unit normal n along which the contact pushes the
+        // rotor, the direction a from the rotor centre to the contact point, and the
+        // sign of the spinning part's surface speed along t = ẑ × a.
+        let (pen, n, a, spin_sign, spin_radius) = match &self.planetary {
+            None => {
+                let e = (r[0] * r[0] + r[1] * r[1]).sqrt();
+                let pen = e - self.clearance_m;
+                if pen <= 0.0 {
+                    return self.idle(pen, spin);
+                }
+                let a = [r[0] / e, r[1] / e];
+                // Sleeve against the race bore: the race surface moves with +ω along t.
+                (pen, [-a[0], -a[1]], a, 1.0, self.race_radius_m)
+            }
+            Some(p) => {
+                let u = p.dirs[j];
+                match (p.orbit, p.side) {
+                    (Orbit::Polygon, RotorSide::Inner) => {
+                        let pen = r[0] * u[0] + r[1] * u[1] - self.clearance_m;
+                        if pen <= 0.0 {
+                            return self.idle(pen, spin);
+                        }
+                        (pen, [-u[0], -u[1]], u, -1.0, p.roller_radius_m)
+                    }
+                    (Orbit::Polygon, RotorSide::Outer) => {
+                        let pen = -(r[0] * u[0] + r[1] * u[1]) - self.clearance_m;
+                        if pen <= 0.0 {
+                            return self.idle(pen, spin);
+                        }
+                        (pen, u, u, 1.0, p.roller_radius_m)
+                    }
+                    (Orbit::Arcs, side) => {
+                        let d = p.centre_distance_m;
+                        let (dx, dy) = (d * u[0] - r[0], d * u[1] - r[1]);
+                        let dist = (dx * dx + dy * dy).sqrt();
+                        let e = [dx / dist, dy / dist];
+                        match side {
+                            RotorSide::Inner => {
+                                let pen = self.sleeve_radius_m + p.roller_radius_m - dist;
+                                if pen <= 0.0 {
+                                    return self.idle(pen, spin);
+                                }
+                                (pen, [-e[0], -e[1]], e, -1.0, p.roller_radius_m)
+                            }
+                            RotorSide::Outer => {
+                                let pen = dist + p.roller_radius_m - self.sleeve_radius_m;
+                                if pen <= 0.0 {
+                                    return self.idle(pen, spin);
+                                }
+                                (pen, e, e, 1.0, p.roller_radius_m)
+                            }
+                        }
+                    }
+                }
+            }
+        };
+        let ddot = -(v[0] * n[0] + v[1] * n[1]);
+        let fs = self.curve.force(pen);
+        // 000_… eq. 2 / 001_… eq. 8: F = F_static (1 + 1.5 α δ̇), never pulling.
+        let beta = self.damping.beta(latched, ddot);
+        let fnorm = fs * (1.0 + beta * ddot).max(0.0);
+        let t = [-a[1], a[0]];
+        // Slip of the rotor surface over the race, roller or bushing.
+        let rotor_surface = v[0] * t[0] + v[1] * t[1] + omega * self.sleeve_radius_m;
+        let slip = match self.kind {
+            BearingKind::Bushing => rotor_surface,
+            _ => rotor_surface - spin_sign * spin * spin_radius,
+        };
+        // 000_… eq. 3.
+        let ft = self.mu * fnorm * friction_sat(slip);
         let mut out = ContactResult {
             penetration_m: pen,
-            ..Default::default()
+            penetration_rate_m_s: ddot,
+            normal_force_n: fnorm,
+            tangential_force_n: ft,
+            fx_n: fnorm * n[0] - ft * t[0],
+            fy_n: fnorm * n[1] - ft * t[1],
+            nx: n[0],
+            ny: n[1],
+            rotor_torque_n_m: -ft * self.sleeve_radius_m,
+            spin_torque_n_m: spin_sign * ft * spin_radius,
         };
-        if pen > 0.0 {
-            let (nx, ny) = (r[0] / e, r[1] / e);
-            let (tx, ty) = (-ny, nx);
-            let ddot = v[0] * nx + v[1] * ny;
-            let fs = self.curve.force(pen);
-            // 000_… eq. 2 / 001_… eq. 8: F = F_static (1 + 1.5 α δ̇), never pulling.
-            let beta = self.damping.beta(latched, ddot);
-            let fnorm = fs * (1.0 + beta * ddot).max(0.0);
-            // Slip of the rotor surface over the race (or bushing) at the contact point.
-            let vt = v[0] * tx + v[1] * ty;
-            let slip = match self.kind {
-                BearingKind::Rolling => {
-                    vt + omega * self.sleeve_radius_m - race_speed * self.race_radius_m
-                }
-                BearingKind::Bushing => vt + omega * self.sleeve_radius_m,
-            };
-            // 000_… eq. 3.
-            let ft = self.mu * fnorm * friction_sat(slip);
-            out.penetration_rate_m_s = ddot;
-            out.normal_force_n = fnorm;
-            out.tangential_force_n = ft;
-            out.fx_n = -fnorm * nx - ft * tx;
-            out.fy_n = -fnorm * ny - ft * ty;
-            out.rotor_torque_n_m = -ft * self.sleeve_radius_m;
-            out.race_torque_n_m = ft * self.race_radius_m;
-        }
-        if self.kind == BearingKind::Rolling {
-            out.race_torque_n_m -= self.drag_torque(race_speed, out.normal_force_n);
-        }
+        out.spin_torque_n_m -= self.drag_torque(spin, fnorm);
         out
     }
 
-    /// 000_… eq. 4: M_drag = M0 + M1 with the Schaeffler catalogue forms (see
-    /// [`DragConfig`]); it opposes the race's rotation, smoothed through zero speed.
     #[inline]
-    pub fn drag_torque(&self, race_speed: f64, load_n: f64) -> f64 {
+    fn idle(&self, pen: f64, spin: f64) -> ContactResult {
+        ContactResult {
+            penetration_m: pen,
+            spin_torque_n_m: -self.drag_torque(spin, 0.0),
+            ..Default::default()
+        }
+    }
+
+    /// 000_… eq. 4: M_drag = M0 + M1 with the Schaeffler catalogue forms (see
+    /// [`DragConfig`]); it opposes the rotation, smoothed through zero speed.
+    #[inline]
+    pub fn drag_torque(&self, speed: f64, load_n: f64) -> f64 {
         let Some(d) = &self.drag else {
             return 0.0;
         };
         let dm_mm = d.mean_diameter_m * 1e3;
-        let n_rpm = race_speed.abs() * 60.0 / (2.0 * std::f64::consts::PI);
+        let n_rpm = speed.abs() * 60.0 / (2.0 * std::f64::consts::PI);
         let nu_n = d.viscosity_mm2_s * n_rpm;
         let m0_nmm = if nu_n >= 2000.0 {
             // x^(2/3) as cbrt(x)²: the same value, a fraction of powf's cost.
@@ -124,6 +256,6 @@ impl BackupBearing {
             160e-7 * d.f0 * dm_mm.powi(3)
         } * d.bearings as f64;
         let m1_nmm = d.f1 * load_n * dm_mm;
-        (m0_nmm + m1_nmm) * 1e-3 * (race_speed / 1.0).tanh()
+        (m0_nmm + m1_nmm) * 1e-3 * speed.tanh()
     }
 }

@@ -229,6 +229,54 @@ pub enum BearingKind {
     Rolling,
     /// Dry-friction bushing: no race DOF, the full slip speed stays.
     Bushing,
+    /// Planetary backup bearing (000_… sections 4–5): N bearing units around the rotor,
+    /// each a roller on two ball bearings; needs [backup_bearings.planetary].
+    Planetary,
+}
+
+/// How the clearance orbit of a planetary bearing is shaped.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum Orbit {
+    /// Straight sides: each roller acts as a plane (000_… section 5 simplification).
+    #[default]
+    Polygon,
+    /// Exact circular arcs: rotor circle against roller circle.
+    Arcs,
+}
+
+/// Which side of the ring of units the rotor's landing surface is on.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum RotorSide {
+    /// A shaft inside the ring of units (the TU Darmstadt test rig).
+    #[default]
+    Inner,
+    /// An outer rotor around units on an inner stator (ETA290 flywheel).
+    Outer,
+}
+
+/// Geometry and inertia of the units of a planetary backup bearing. The contact
+/// radius of the rotor is `sleeve_radius_m` (its outer radius for an inner rotor, its
+/// bore radius for an outer rotor); `radial_clearance_m` is the gap to each roller
+/// with the rotor centred (the inscribed radius of the polygon orbit).
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PlanetaryConfig {
+    pub units: u32,
+    pub roller_radius_m: f64,
+    /// Inertia of a roller with the inner rings that spin with it.
+    pub roller_inertia_kg_m2: f64,
+    #[serde(default)]
+    pub orbit: Orbit,
+    #[serde(default)]
+    pub rotor_side: RotorSide,
+    /// Angular position of unit 0 from the plant x axis.
+    #[serde(default)]
+    pub angle_offset_deg: f64,
+    /// Drag of the unit's two ball bearings (000_… eq. 4).
+    #[serde(default)]
+    pub roller_drag: Option<DragConfig>,
 }
 
 #[derive(Debug, Clone, Deserialize)]
@@ -248,9 +296,18 @@ pub struct BackupBearingConfig {
     pub stiffness: StiffnessChainConfig,
     #[serde(default)]
     pub race: Option<RaceConfig>,
+    /// Units of a planetary bearing (kind = "planetary"); the stiffness chain and the
+    /// damping then describe one unit.
+    #[serde(default)]
+    pub planetary: Option<PlanetaryConfig>,
     #[serde(default)]
     pub pedestal: Option<PedestalConfig>,
-    /// Static load rating C0 and dynamic load rating C of one bearing (for severity).
+    /// Allowed total radial displacement at this plane, for the severity verdict
+    /// (001_… section 5.3).
+    #[serde(default)]
+    pub allowed_displacement_m: Option<f64>,
+    /// Static load rating C0 and dynamic load rating C of one bearing (for severity);
+    /// for a planetary bearing, of one of the two ball bearings of a unit.
     #[serde(default)]
     pub static_load_rating_n: Option<f64>,
     #[serde(default)]
@@ -791,7 +848,48 @@ impl RigConfig {
                     &format!("{k}.race"),
                     "a bushing has no spinning race: remove [race] or use kind = \"rolling\"",
                 ),
+                (BearingKind::Planetary, Some(_)) => v.fail(
+                    &format!("{k}.race"),
+                    "a planetary bearing spins rollers, not a race: use [backup_bearings.planetary]",
+                ),
                 _ => {}
+            }
+            match (b.kind, &b.planetary) {
+                (BearingKind::Planetary, None) => v.fail(
+                    &format!("{k}.planetary"),
+                    "kind = \"planetary\" needs [backup_bearings.planetary] (units, roller radius and inertia)",
+                ),
+                (BearingKind::Planetary, Some(p)) => {
+                    let kp = format!("{k}.planetary");
+                    if !(3..=64).contains(&p.units) {
+                        v.fail(&format!("{kp}.units"), "between 3 and 64 units");
+                    }
+                    v.positive(&format!("{kp}.roller_radius_m"), p.roller_radius_m);
+                    v.positive(&format!("{kp}.roller_inertia_kg_m2"), p.roller_inertia_kg_m2);
+                    v.finite(&format!("{kp}.angle_offset_deg"), p.angle_offset_deg);
+                    if p.rotor_side == RotorSide::Outer
+                        && b.sleeve_radius_m <= b.radial_clearance_m + 2.0 * p.roller_radius_m
+                    {
+                        v.fail(
+                            &format!("{kp}.roller_radius_m"),
+                            "outer rotor: the rollers do not fit inside the rotor bore (sleeve_radius_m)",
+                        );
+                    }
+                    if let Some(d) = &p.roller_drag {
+                        v.non_negative(&format!("{kp}.roller_drag.f0"), d.f0);
+                        v.non_negative(&format!("{kp}.roller_drag.f1"), d.f1);
+                        v.positive(&format!("{kp}.roller_drag.viscosity_mm2_s"), d.viscosity_mm2_s);
+                        v.positive(&format!("{kp}.roller_drag.mean_diameter_m"), d.mean_diameter_m);
+                    }
+                }
+                (_, Some(_)) => v.fail(
+                    &format!("{k}.planetary"),
+                    "[planetary] only goes with kind = \"planetary\"",
+                ),
+                _ => {}
+            }
+            if let Some(a) = b.allowed_displacement_m {
+                v.positive(&format!("{k}.allowed_displacement_m"), a);
             }
             if let Some(race) = &b.race {
                 v.positive(&format!("{k}.race.inertia_kg_m2"), race.inertia_kg_m2);

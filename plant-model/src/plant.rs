@@ -7,7 +7,7 @@
 //! what an in-process caller sees. Nothing allocates after `Plant::new`.
 
 use crate::bearing::{BackupBearing, ContactResult};
-use crate::config::{BearingKind, Orientation, PedestalConfig, RigConfig};
+use crate::config::{Orientation, PedestalConfig, RigConfig};
 use crate::integrator::{Dopri5, Stats, StepError, System};
 use crate::modal::{ModalError, ModalRotor};
 use crate::rotor::{RotorFe, RotorProperties};
@@ -38,13 +38,27 @@ pub struct BearingOutput {
     pub peak_normal_force_n: f64,
 }
 
+/// Truth channels of one unit of a planetary backup bearing.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct UnitOutput {
+    pub penetration_m: f64,
+    pub normal_force_n: f64,
+    pub tangential_force_n: f64,
+    pub roller_speed_rad_s: f64,
+    pub peak_normal_force_n: f64,
+}
+
 /// Outputs after a step.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct PlantOutput {
     pub time_s: f64,
     pub speed_rad_s: f64,
     pub angle_rad: f64,
+    /// Per bearing; for a planetary bearing `normal_force_n` and `tangential_force_n`
+    /// are the magnitudes of the resultants of its units' normal and friction forces.
     pub bearings: Vec<BearingOutput>,
+    /// Per bearing, its planetary units (empty for rolling bearings and bushings).
+    pub units: Vec<Vec<UnitOutput>>,
     /// Sensor readings in each sensor's own (possibly rotated) axes, m.
     pub sensors: Vec<[f64; 2]>,
     /// Rotor displacement at each AMB plane, plant frame, m.
@@ -95,7 +109,10 @@ pub struct Model {
     m: usize,
     bearings: Vec<BackupBearing>,
     bearing_ports: Vec<Port>,
-    race_idx: Vec<Option<usize>>,
+    /// First contact of each bearing in the per-contact arrays.
+    contact_base: Vec<usize>,
+    /// Spin state (race or roller) of each contact.
+    spin_idx: Vec<Option<usize>>,
     pedestals: Vec<Option<Pedestal>>,
     lin_ports: Vec<(Port, f64)>,
     amb_ports: Vec<Port>,
@@ -150,15 +167,20 @@ impl Model {
             .collect();
         let bearing_ports = bearings.iter().map(|b| port(b.node)).collect();
         let mut n = 4 * m + 2;
-        let mut race_idx = Vec::new();
+        let mut contact_base = Vec::new();
+        let mut spin_idx = Vec::new();
         for b in &bearings {
-            if b.kind == BearingKind::Rolling {
-                race_idx.push(Some(n));
-                n += 1;
-            } else {
-                race_idx.push(None);
+            contact_base.push(spin_idx.len());
+            for _ in 0..b.contacts() {
+                if b.spin_inertia.is_some() {
+                    spin_idx.push(Some(n));
+                    n += 1;
+                } else {
+                    spin_idx.push(None);
+                }
             }
         }
+        let nc = spin_idx.len();
         let mut pedestals = Vec::new();
         for b in &cfg.backup_bearings {
             pedestals.push(b.pedestal.clone().map(|p| {
@@ -235,7 +257,7 @@ impl Model {
         }
         atol[4 * m] = 1e-6;
         atol[4 * m + 1] = 1e-3;
-        for r in race_idx.iter().flatten() {
+        for r in spin_idx.iter().flatten() {
             atol[*r] = 1e-3;
         }
         for p in pedestals.iter().flatten() {
@@ -243,13 +265,13 @@ impl Model {
             atol[p.idx + 3] = a * 1e3;
         }
         atol[drive_idx] = 1e-6;
-        let nb = bearings.len();
         Ok(Model {
             props: fe.props,
             m,
             bearings,
             bearing_ports,
-            race_idx,
+            contact_base,
+            spin_idx,
             pedestals,
             lin_ports,
             amb_ports,
@@ -269,8 +291,8 @@ impl Model {
                 speed_setpoint_rad_s: 0.0,
                 brake_engaged: false,
             },
-            latched: vec![None; nb],
-            contacts: vec![ContactResult::default(); nb],
+            latched: vec![None; nc],
+            contacts: vec![ContactResult::default(); nc],
             modal_fx: vec![0.0; m],
             modal_fy: vec![0.0; m],
             modal,
@@ -314,6 +336,27 @@ impl Model {
         }
     }
 
+    /// (normal, tangential) force of bearing b at the last evaluation: the contact's own,
+    /// or for planetary units the magnitudes of the resultant normal and friction forces.
+    #[inline]
+    fn bearing_force(&self, b: usize) -> (f64, f64) {
+        let base = self.contact_base[b];
+        let bb = &self.bearings[b];
+        if bb.planetary.is_none() {
+            let c = &self.contacts[base];
+            return (c.normal_force_n, c.tangential_force_n);
+        }
+        let (mut nx, mut ny, mut fx, mut fy) = (0.0, 0.0, 0.0, 0.0);
+        for c in &self.contacts[base..base + bb.contacts()] {
+            nx += c.normal_force_n * c.nx;
+            ny += c.normal_force_n * c.ny;
+            fx += c.fx_n;
+            fy += c.fy_n;
+        }
+        let (tx, ty) = (fx - nx, fy - ny);
+        ((nx * nx + ny * ny).sqrt(), (tx * tx + ty * ty).sqrt())
+    }
+
     /// Total mechanical energy of the conservative parts (kinetic + elastic + gravity).
     pub fn energy(&self, y: &[f64]) -> f64 {
         let m = self.m;
@@ -326,16 +369,17 @@ impl Model {
         }
         e += 0.5 * self.props.ip_kg_m2 * y[self.omega_idx()].powi(2);
         for (b, bb) in self.bearings.iter().enumerate() {
-            if let (Some(r), Some(j)) = (self.race_idx[b], bb.race_inertia) {
-                e += 0.5 * j * y[r].powi(2);
-            }
             let p = &self.bearing_ports[b];
             let (pp, _) = self.pedestal_state(b, y);
-            let rx = p.dot(&y[..m]) - pp[0];
-            let ry = p.dot(&y[m..2 * m]) - pp[1];
-            e += bb
-                .curve
-                .potential((rx * rx + ry * ry).sqrt() - bb.clearance_m);
+            let r = [p.dot(&y[..m]) - pp[0], p.dot(&y[m..2 * m]) - pp[1]];
+            for j in 0..bb.contacts() {
+                let ci = self.contact_base[b] + j;
+                if let (Some(si), Some(inertia)) = (self.spin_idx[ci], bb.spin_inertia) {
+                    e += 0.5 * inertia * y[si].powi(2);
+                }
+                let pen = bb.evaluate(j, r, [0.0; 2], 0.0, 0.0, None).penetration_m;
+                e += bb.curve.potential(pen);
+            }
             if let Some(ped) = &self.pedestals[b] {
                 let c = &ped.cfg;
                 e += 0.5 * c.mass_kg * (y[ped.idx + 2].powi(2) + y[ped.idx + 3].powi(2));
@@ -379,29 +423,34 @@ impl System for Model {
             let (pp, pv) = self.pedestal_state(b, y);
             let r = [p.dot(ex) - pp[0], p.dot(ey) - pp[1]];
             let v = [p.dot(vx) - pv[0], p.dot(vy) - pv[1]];
-            let race = self.race_idx[b].map_or(0.0, |i| y[i]);
-            let c = self.bearings[b].evaluate(r, v, omega, race, self.latched[b]);
-            for i in 0..m {
-                self.modal_fx[i] += p.row[i] * c.fx_n;
-                self.modal_fy[i] += p.row[i] * c.fy_n;
+            let bb = &self.bearings[b];
+            let (mut fx, mut fy) = (0.0, 0.0);
+            for j in 0..bb.contacts() {
+                let ci = self.contact_base[b] + j;
+                let spin = self.spin_idx[ci].map_or(0.0, |i| y[i]);
+                let c = bb.evaluate(j, r, v, omega, spin, self.latched[ci]);
+                fx += c.fx_n;
+                fy += c.fy_n;
+                rotor_torque += c.rotor_torque_n_m;
+                if let (Some(si), Some(inertia)) = (self.spin_idx[ci], bb.spin_inertia) {
+                    dy[si] = c.spin_torque_n_m / inertia;
+                }
+                self.contacts[ci] = c;
             }
-            rotor_torque += c.rotor_torque_n_m;
-            if let (Some(ri), Some(j)) = (self.race_idx[b], self.bearings[b].race_inertia) {
-                dy[ri] = c.race_torque_n_m / j;
+            for i in 0..m {
+                self.modal_fx[i] += p.row[i] * fx;
+                self.modal_fy[i] += p.row[i] * fy;
             }
             if let Some(ped) = &self.pedestals[b] {
                 let pc = &ped.cfg;
                 dy[ped.idx] = pv[0];
                 dy[ped.idx + 1] = pv[1];
                 dy[ped.idx + 2] =
-                    (-pc.stiffness_x_n_m * pp[0] - pc.damping_x_n_s_m * pv[0] - c.fx_n)
-                        / pc.mass_kg;
-                dy[ped.idx + 3] =
-                    (-pc.stiffness_y_n_m * pp[1] - pc.damping_y_n_s_m * pv[1] - c.fy_n)
-                        / pc.mass_kg
-                        - self.gravity;
+                    (-pc.stiffness_x_n_m * pp[0] - pc.damping_x_n_s_m * pv[0] - fx) / pc.mass_kg;
+                dy[ped.idx + 3] = (-pc.stiffness_y_n_m * pp[1] - pc.damping_y_n_s_m * pv[1] - fy)
+                    / pc.mass_kg
+                    - self.gravity;
             }
-            self.contacts[b] = c;
         }
         // Linear passive stiffness (PM negative stiffness) to ground.
         for (p, k) in &self.lin_ports {
@@ -478,6 +527,14 @@ impl Plant {
         let integ = Dopri5::new(n, cfg.integrator.rtol, cfg.integrator.max_step_s);
         let out = PlantOutput {
             bearings: vec![BearingOutput::default(); model.bearings.len()],
+            units: model
+                .bearings
+                .iter()
+                .map(|b| {
+                    let n = if b.planetary.is_some() { b.contacts() } else { 0 };
+                    vec![UnitOutput::default(); n]
+                })
+                .collect(),
             sensors: vec![[0.0; 2]; model.sensor_ports.len()],
             amb_displacement_m: vec![[0.0; 2]; model.amb_ports.len()],
             ..Default::default()
@@ -534,9 +591,7 @@ impl Plant {
             ..Default::default()
         };
         self.refresh_output();
-        for b in self.out.bearings.iter_mut() {
-            b.peak_normal_force_n = 0.0;
-        }
+        self.reset_peaks();
     }
 
     /// Advance by `dt` with `input` held. Errors only if the integrator cannot proceed.
@@ -554,24 +609,31 @@ impl Plant {
             self.integ.invalidate();
         }
         let t_end = self.t + dt;
-        let peaks = &mut self.out.bearings;
+        let (peaks, unit_peaks) = (&mut self.out.bearings, &mut self.out.units);
         self.integ.integrate(
             &mut self.model,
             &mut self.t,
             &mut self.y,
             t_end,
             |model, _t, _y| {
+                // The last evaluation was at the accepted state: track peaks, latch impacts.
+                for (b, bo) in peaks.iter_mut().enumerate() {
+                    bo.peak_normal_force_n = bo.peak_normal_force_n.max(model.bearing_force(b).0);
+                    let base = model.contact_base[b];
+                    for (j, u) in unit_peaks[b].iter_mut().enumerate() {
+                        let f = model.contacts[base + j].normal_force_n;
+                        u.peak_normal_force_n = u.peak_normal_force_n.max(f);
+                    }
+                }
                 let mut changed = false;
-                for (b, c) in model.contacts.iter().enumerate() {
-                    peaks[b].peak_normal_force_n =
-                        peaks[b].peak_normal_force_n.max(c.normal_force_n);
+                for (c, l) in model.contacts.iter().zip(model.latched.iter_mut()) {
                     if c.penetration_m > 0.0 {
-                        if model.latched[b].is_none() {
-                            model.latched[b] = Some(c.penetration_rate_m_s);
+                        if l.is_none() {
+                            *l = Some(c.penetration_rate_m_s);
                             changed = true;
                         }
-                    } else if model.latched[b].is_some() {
-                        model.latched[b] = None;
+                    } else if l.is_some() {
+                        *l = None;
                         changed = true;
                     }
                 }
@@ -597,14 +659,29 @@ impl Plant {
         for (b, o) in self.out.bearings.iter_mut().enumerate() {
             let p = &md.bearing_ports[b];
             let (pp, _) = md.pedestal_state(b, y);
-            let c = &md.contacts[b];
+            let base = md.contact_base[b];
             o.x_m = p.dot(&y[..m]) - pp[0];
             o.y_m = p.dot(&y[m..2 * m]) - pp[1];
-            o.penetration_m = c.penetration_m;
-            o.normal_force_n = c.normal_force_n;
-            o.tangential_force_n = c.tangential_force_n;
-            o.race_speed_rad_s = md.race_idx[b].map_or(0.0, |i| y[i]);
-            o.peak_normal_force_n = o.peak_normal_force_n.max(c.normal_force_n);
+            let (fnorm, ftan) = md.bearing_force(b);
+            o.normal_force_n = fnorm;
+            o.tangential_force_n = ftan;
+            o.peak_normal_force_n = o.peak_normal_force_n.max(fnorm);
+            if md.bearings[b].planetary.is_some() {
+                // Radial displacement beyond the inscribed clearance circle.
+                o.penetration_m = o.x_m.hypot(o.y_m) - md.bearings[b].clearance_m;
+                o.race_speed_rad_s = 0.0;
+                for (j, u) in self.out.units[b].iter_mut().enumerate() {
+                    let c = &md.contacts[base + j];
+                    u.penetration_m = c.penetration_m;
+                    u.normal_force_n = c.normal_force_n;
+                    u.tangential_force_n = c.tangential_force_n;
+                    u.roller_speed_rad_s = md.spin_idx[base + j].map_or(0.0, |i| y[i]);
+                    u.peak_normal_force_n = u.peak_normal_force_n.max(c.normal_force_n);
+                }
+            } else {
+                o.penetration_m = md.contacts[base].penetration_m;
+                o.race_speed_rad_s = md.spin_idx[base].map_or(0.0, |i| y[i]);
+            }
         }
         for (s, (p, ang)) in self.out.sensors.iter_mut().zip(&md.sensor_ports) {
             let (u, v) = (p.dot(&y[..m]), p.dot(&y[m..2 * m]));
@@ -626,6 +703,9 @@ impl Plant {
     pub fn reset_peaks(&mut self) {
         for b in self.out.bearings.iter_mut() {
             b.peak_normal_force_n = b.normal_force_n;
+        }
+        for u in self.out.units.iter_mut().flatten() {
+            u.peak_normal_force_n = u.normal_force_n;
         }
     }
 
