@@ -2,7 +2,7 @@
 //! project code), carries what the summary says, and is byte-identical across runs.
 
 use amb_tools::drop_sim::{run_drop, DropSpec};
-use amb_tools::mcap_log::{PlantLog, RunInfo};
+use amb_tools::mcap_log::{BearingInfo, PlantLog, RunInfo};
 use plant_model::config::workspace_config;
 use plant_model::RigConfig;
 use std::collections::BTreeMap;
@@ -17,7 +17,12 @@ fn simulate() -> (Vec<u8>, amb_tools::drop_sim::DropSummary) {
         rig: &cfg.rig.name,
         config_path: "configs/rigs/expander.toml",
         config_text: &text,
-        bearing_names: cfg.backup_bearings.iter().map(|b| b.name.clone()).collect(),
+        bearings: plant_model::Plant::new(&cfg)
+            .unwrap()
+            .bearings()
+            .iter()
+            .map(BearingInfo::from_plant)
+            .collect(),
         sensor_names: cfg.sensors.iter().map(|s| s.name.clone()).collect(),
         extra: BTreeMap::new(),
     };

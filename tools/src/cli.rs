@@ -2,7 +2,7 @@
 //! Every failure is a one-line message naming what is wrong and exit code 2.
 
 use crate::drop_sim::{run_drop, DropSpec, DropSummary};
-use crate::mcap_log::{FileLog, RunInfo};
+use crate::mcap_log::{BearingInfo, FileLog, RunInfo};
 use clap::{Parser, Subcommand};
 use plant_model::analysis::{self, Supports, Whirl};
 use plant_model::RigConfig;
@@ -196,7 +196,12 @@ fn cmd_sim(
         rig: &cfg.rig.name,
         config_path: &rig.display().to_string(),
         config_text: &text,
-        bearing_names: cfg.backup_bearings.iter().map(|b| b.name.clone()).collect(),
+        bearings: plant_model::Plant::new(&cfg)
+            .map_err(|e| e.to_string())?
+            .bearings()
+            .iter()
+            .map(BearingInfo::from_plant)
+            .collect(),
         sensor_names: cfg.sensors.iter().map(|s| s.name.clone()).collect(),
         extra,
     };

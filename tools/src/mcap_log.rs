@@ -43,6 +43,20 @@ const ROTOR_SCHEMA: &str = r#"{
   "required": ["t_s", "speed_rad_s", "speed_rpm", "angle_rad", "drive_torque_n_m", "brake_torque_n_m"]
 }"#;
 
+const UNIT_SCHEMA: &str = r#"{
+  "title": "amb_hil.UnitTruth",
+  "description": "Truth channels of one unit (roller) of a planetary backup bearing (SI units)",
+  "type": "object",
+  "properties": {
+    "t_s": {"type": "number"},
+    "penetration_m": {"type": "number", "description": "contact penetration of this unit (contact when > 0), m"},
+    "normal_force_n": {"type": "number", "description": "unit normal force, N"},
+    "tangential_force_n": {"type": "number", "description": "friction force on the rotor at this unit, N"},
+    "roller_speed_rad_s": {"type": "number", "description": "roller spin speed, rad/s (sign: its own axis, +z)"}
+  },
+  "required": ["t_s", "penetration_m", "normal_force_n", "tangential_force_n", "roller_speed_rad_s"]
+}"#;
+
 const SENSOR_SCHEMA: &str = r#"{
   "title": "amb_hil.SensorPlane",
   "description": "Rotor displacement at a sensor plane in the sensor's own axes (a, b), m",
@@ -77,6 +91,15 @@ struct RotorMsg {
 }
 
 #[derive(Serialize)]
+struct UnitMsg {
+    t_s: f64,
+    penetration_m: f64,
+    normal_force_n: f64,
+    tangential_force_n: f64,
+    roller_speed_rad_s: f64,
+}
+
+#[derive(Serialize)]
 struct SensorMsg {
     t_s: f64,
     a_m: f64,
@@ -87,6 +110,7 @@ struct SensorMsg {
 pub struct PlantLog<W: Write + Seek> {
     w: Writer<W>,
     bearing_ch: Vec<u16>,
+    unit_ch: Vec<Vec<u16>>,
     sensor_ch: Vec<u16>,
     rotor_ch: u16,
     seq: u32,
@@ -100,9 +124,69 @@ pub struct RunInfo<'a> {
     pub rig: &'a str,
     pub config_path: &'a str,
     pub config_text: &'a str,
-    pub bearing_names: Vec<String>,
+    pub bearings: Vec<BearingInfo>,
     pub sensor_names: Vec<String>,
     pub extra: BTreeMap<String, String>,
+}
+
+/// What the severity analysis needs to know about a backup bearing; written as the
+/// metadata record `amb_hil.bearing.<name>` so that recorded drops carry it too.
+#[derive(Debug, Clone, PartialEq)]
+pub struct BearingInfo {
+    pub name: String,
+    /// `rolling`, `bushing` or `planetary`.
+    pub kind: String,
+    pub clearance_m: f64,
+    /// Contact radius on the rotor.
+    pub contact_radius_m: f64,
+    /// Radius of the race bore or of a roller (surface speed = speed × radius).
+    pub spin_radius_m: f64,
+    /// Planetary units (0 for a rolling bearing or bushing).
+    pub units: usize,
+    /// C0 and C of one bearing (of one of the two ball bearings of a unit).
+    pub static_load_rating_n: Option<f64>,
+    pub dynamic_load_rating_n: Option<f64>,
+    /// Ball bearings that share a contact's load (2 per planetary unit, 001_… eq. 12).
+    pub bearings_per_contact: u32,
+    pub allowed_displacement_m: Option<f64>,
+}
+
+impl BearingInfo {
+    pub fn from_plant(b: &plant_model::bearing::BackupBearing) -> BearingInfo {
+        use plant_model::config::BearingKind;
+        BearingInfo {
+            name: b.name.clone(),
+            kind: match b.kind {
+                BearingKind::Rolling => "rolling",
+                BearingKind::Bushing => "bushing",
+                BearingKind::Planetary => "planetary",
+            }
+            .into(),
+            clearance_m: b.clearance_m,
+            contact_radius_m: b.sleeve_radius_m,
+            spin_radius_m: b.spin_radius_m(),
+            units: if b.planetary.is_some() { b.contacts() } else { 0 },
+            static_load_rating_n: b.static_load_rating_n,
+            dynamic_load_rating_n: b.dynamic_load_rating_n,
+            bearings_per_contact: if b.planetary.is_some() { 2 } else { 1 },
+            allowed_displacement_m: b.allowed_displacement_m,
+        }
+    }
+
+    fn metadata(&self) -> BTreeMap<String, String> {
+        let mut m = BTreeMap::new();
+        let opt = |v: Option<f64>| v.map_or(String::new(), |x| format!("{x}"));
+        m.insert("kind".into(), self.kind.clone());
+        m.insert("clearance_m".into(), format!("{}", self.clearance_m));
+        m.insert("contact_radius_m".into(), format!("{}", self.contact_radius_m));
+        m.insert("spin_radius_m".into(), format!("{}", self.spin_radius_m));
+        m.insert("units".into(), format!("{}", self.units));
+        m.insert("static_load_rating_n".into(), opt(self.static_load_rating_n));
+        m.insert("dynamic_load_rating_n".into(), opt(self.dynamic_load_rating_n));
+        m.insert("bearings_per_contact".into(), format!("{}", self.bearings_per_contact));
+        m.insert("allowed_displacement_m".into(), opt(self.allowed_displacement_m));
+        m
+    }
 }
 
 pub fn config_hash(text: &str) -> String {
@@ -130,11 +214,19 @@ impl<W: Write + Seek> PlantLog<W> {
         let sb = w.add_schema("amb_hil.BearingTruth", js, BEARING_SCHEMA.as_bytes())?;
         let sr = w.add_schema("amb_hil.RotorState", js, ROTOR_SCHEMA.as_bytes())?;
         let ss = w.add_schema("amb_hil.SensorPlane", js, SENSOR_SCHEMA.as_bytes())?;
+        let su = w.add_schema("amb_hil.UnitTruth", js, UNIT_SCHEMA.as_bytes())?;
         let none = BTreeMap::new();
         let rotor_ch = w.add_channel(sr, "/plant/rotor", "json", &none)?;
         let mut bearing_ch = Vec::new();
-        for n in &info.bearing_names {
+        let mut unit_ch = Vec::new();
+        for b in &info.bearings {
+            let n = &b.name;
             bearing_ch.push(w.add_channel(sb, &format!("/plant/bearing/{n}"), "json", &none)?);
+            let mut units = Vec::new();
+            for k in 0..b.units {
+                units.push(w.add_channel(su, &format!("/plant/bearing/{n}/unit/{k}"), "json", &none)?);
+            }
+            unit_ch.push(units);
         }
         let mut sensor_ch = Vec::new();
         for n in &info.sensor_names {
@@ -149,6 +241,12 @@ impl<W: Write + Seek> PlantLog<W> {
             name: "amb_hil.run".into(),
             metadata: meta,
         })?;
+        for b in &info.bearings {
+            w.write_metadata(&Metadata {
+                name: format!("amb_hil.bearing.{}", b.name),
+                metadata: b.metadata(),
+            })?;
+        }
         w.attach(&Attachment {
             log_time: 0,
             create_time: 0,
@@ -159,6 +257,7 @@ impl<W: Write + Seek> PlantLog<W> {
         Ok(PlantLog {
             w,
             bearing_ch,
+            unit_ch,
             sensor_ch,
             rotor_ch,
             seq: 0,
@@ -210,6 +309,18 @@ impl<W: Write + Seek> PlantLog<W> {
                 race_speed_rad_s: b.race_speed_rad_s,
             };
             self.put(self.bearing_ch[i], t_ns, &msg)?;
+            let units = o.units.get(i).map_or(&[][..], |u| &u[..]);
+            for k in 0..self.unit_ch[i].len().min(units.len()) {
+                let u = &units[k];
+                let msg = UnitMsg {
+                    t_s: o.time_s,
+                    penetration_m: u.penetration_m,
+                    normal_force_n: u.normal_force_n,
+                    tangential_force_n: u.tangential_force_n,
+                    roller_speed_rad_s: u.roller_speed_rad_s,
+                };
+                self.put(self.unit_ch[i][k], t_ns, &msg)?;
+            }
         }
         for i in 0..self.sensor_ch.len().min(o.sensors.len()) {
             let s = o.sensors[i];
