@@ -210,7 +210,13 @@ impl Model {
         let mut unbalance: Vec<(Port, f64, (f64, f64))> = cfg
             .unbalance
             .iter()
-            .map(|u| (port(u.node), u.mass_radius_kg_m, u.phase_deg.to_radians().sin_cos()))
+            .map(|u| {
+                (
+                    port(u.node),
+                    u.mass_radius_kg_m,
+                    u.phase_deg.to_radians().sin_cos(),
+                )
+            })
             .collect();
         if let Some(g) = &cfg.unbalance_grade {
             // ISO 21940-11: e_per = G / Ω_service; U_total = M · e_per.
@@ -223,7 +229,11 @@ impl Model {
             };
             let sum: f64 = shares.iter().sum();
             for (node, s) in g.nodes.iter().zip(&shares) {
-                unbalance.push((port(*node), total * s / sum, g.phase_deg.to_radians().sin_cos()));
+                unbalance.push((
+                    port(*node),
+                    total * s / sum,
+                    g.phase_deg.to_radians().sin_cos(),
+                ));
             }
         }
         let gravity = match cfg.rig.orientation {
@@ -531,7 +541,11 @@ impl Plant {
                 .bearings
                 .iter()
                 .map(|b| {
-                    let n = if b.planetary.is_some() { b.contacts() } else { 0 };
+                    let n = if b.planetary.is_some() {
+                        b.contacts()
+                    } else {
+                        0
+                    };
                     vec![UnitOutput::default(); n]
                 })
                 .collect(),

@@ -165,7 +165,11 @@ impl BearingInfo {
             clearance_m: b.clearance_m,
             contact_radius_m: b.sleeve_radius_m,
             spin_radius_m: b.spin_radius_m(),
-            units: if b.planetary.is_some() { b.contacts() } else { 0 },
+            units: if b.planetary.is_some() {
+                b.contacts()
+            } else {
+                0
+            },
             static_load_rating_n: b.static_load_rating_n,
             dynamic_load_rating_n: b.dynamic_load_rating_n,
             bearings_per_contact: if b.planetary.is_some() { 2 } else { 1 },
@@ -178,13 +182,28 @@ impl BearingInfo {
         let opt = |v: Option<f64>| v.map_or(String::new(), |x| format!("{x}"));
         m.insert("kind".into(), self.kind.clone());
         m.insert("clearance_m".into(), format!("{}", self.clearance_m));
-        m.insert("contact_radius_m".into(), format!("{}", self.contact_radius_m));
+        m.insert(
+            "contact_radius_m".into(),
+            format!("{}", self.contact_radius_m),
+        );
         m.insert("spin_radius_m".into(), format!("{}", self.spin_radius_m));
         m.insert("units".into(), format!("{}", self.units));
-        m.insert("static_load_rating_n".into(), opt(self.static_load_rating_n));
-        m.insert("dynamic_load_rating_n".into(), opt(self.dynamic_load_rating_n));
-        m.insert("bearings_per_contact".into(), format!("{}", self.bearings_per_contact));
-        m.insert("allowed_displacement_m".into(), opt(self.allowed_displacement_m));
+        m.insert(
+            "static_load_rating_n".into(),
+            opt(self.static_load_rating_n),
+        );
+        m.insert(
+            "dynamic_load_rating_n".into(),
+            opt(self.dynamic_load_rating_n),
+        );
+        m.insert(
+            "bearings_per_contact".into(),
+            format!("{}", self.bearings_per_contact),
+        );
+        m.insert(
+            "allowed_displacement_m".into(),
+            opt(self.allowed_displacement_m),
+        );
         m
     }
 }
@@ -224,7 +243,12 @@ impl<W: Write + Seek> PlantLog<W> {
             bearing_ch.push(w.add_channel(sb, &format!("/plant/bearing/{n}"), "json", &none)?);
             let mut units = Vec::new();
             for k in 0..b.units {
-                units.push(w.add_channel(su, &format!("/plant/bearing/{n}/unit/{k}"), "json", &none)?);
+                units.push(w.add_channel(
+                    su,
+                    &format!("/plant/bearing/{n}/unit/{k}"),
+                    "json",
+                    &none,
+                )?);
             }
             unit_ch.push(units);
         }
