@@ -334,8 +334,9 @@ impl<W: Write + Seek> PlantLog<W> {
             };
             self.put(self.bearing_ch[i], t_ns, &msg)?;
             let units = o.units.get(i).map_or(&[][..], |u| &u[..]);
-            for k in 0..self.unit_ch[i].len().min(units.len()) {
-                let u = &units[k];
+            let n_units = self.unit_ch[i].len();
+            for (k, u) in units.iter().enumerate().take(n_units) {
+                let ch = self.unit_ch[i][k];
                 let msg = UnitMsg {
                     t_s: o.time_s,
                     penetration_m: u.penetration_m,
@@ -343,7 +344,7 @@ impl<W: Write + Seek> PlantLog<W> {
                     tangential_force_n: u.tangential_force_n,
                     roller_speed_rad_s: u.roller_speed_rad_s,
                 };
-                self.put(self.unit_ch[i][k], t_ns, &msg)?;
+                self.put(ch, t_ns, &msg)?;
             }
         }
         for i in 0..self.sensor_ch.len().min(o.sensors.len()) {
