@@ -250,12 +250,41 @@ impl BackupBearing {
         let n_rpm = speed.abs() * 60.0 / (2.0 * std::f64::consts::PI);
         let nu_n = d.viscosity_mm2_s * n_rpm;
         let m0_nmm = if nu_n >= 2000.0 {
-            // x^(2/3) as cbrt(x)²: the same value, a fraction of powf's cost.
-            d.f0 * nu_n.cbrt().powi(2) * dm_mm.powi(3) * 1e-7
+            d.f0 * cbrt(nu_n).powi(2) * dm_mm.powi(3) * 1e-7
         } else {
             160e-7 * d.f0 * dm_mm.powi(3)
         } * d.bearings as f64;
         let m1_nmm = d.f1 * load_n * dm_mm;
-        (m0_nmm + m1_nmm) * 1e-3 * speed.tanh()
+        // Smoothed sign; tanh is exactly ±1 in f64 beyond |x| ≈ 19.
+        let sign = if speed.abs() > 20.0 { speed.signum() } else { speed.tanh() };
+        (m0_nmm + m1_nmm) * 1e-3 * sign
+    }
+}
+
+/// Cube root of x ≥ 0 to full f64 precision: a bit-level first guess and four Newton
+/// steps. The drag law needs (ν n)^(2/3) for every contact at every evaluation, and the
+/// library `cbrt` of this target is a slow software routine.
+#[inline]
+pub fn cbrt(x: f64) -> f64 {
+    if x <= 0.0 || !x.is_finite() {
+        return if x == 0.0 { 0.0 } else { x.cbrt() };
+    }
+    // Divide the exponent by three: within a few percent.
+    let mut y = f64::from_bits(x.to_bits() / 3 + 0x2A9F_7893_782D_A1CE);
+    for _ in 0..4 {
+        y -= (y * y * y - x) / (3.0 * y * y);
+    }
+    y
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn fast_cbrt_is_exact_to_rounding() {
+        for &x in &[1e-9, 0.001, 1.0, 2.0, 27.0, 2000.0, 6.4e5, 1e7, 3.3e12] {
+            let y = super::cbrt(x);
+            assert!((y - f64::cbrt(x)).abs() <= 4.0 * f64::EPSILON * y, "{x}: {y}");
+        }
+        assert_eq!(super::cbrt(0.0), 0.0);
     }
 }

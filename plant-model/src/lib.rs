@@ -19,6 +19,7 @@ pub mod analysis;
 pub mod bearing;
 pub mod config;
 pub mod contact;
+pub mod elastomer;
 pub mod integrator;
 pub mod modal;
 pub mod plant;

@@ -69,7 +69,8 @@ enum Cmd {
         max: usize,
     },
     /// Real-time factor of the reference drops (expander 10 s from 30 000 rpm, 9 t
-    /// motor 19 s braked from 6420 rpm), one core.
+    /// motor 19 s braked from 6420 rpm, flywheel rig 10 s from 20 000 rpm), one core,
+    /// plant only (no file output).
     Bench {
         /// Folder holding the rig files.
         #[arg(long, default_value = "configs/rigs")]
@@ -315,28 +316,29 @@ fn cmd_modes(
 }
 
 fn cmd_bench(rigs: &Path, quick: bool) -> Result<(), String> {
-    let mut cases: Vec<(&str, f64, f64, bool)> = vec![("expander.toml", 30_000.0, 10.0, true)];
+    // (rig file, drop speed rpm, duration s, start X,Y,VX,VY)
+    let mut cases: Vec<(&str, f64, f64, [f64; 4])> = vec![("expander.toml", 30_000.0, 10.0, [0.0; 4])];
     if !quick {
-        cases.push(("motor-9t.toml", 6420.0, 19.0, true));
+        cases.push(("motor-9t.toml", 6420.0, 19.0, [0.0; 4]));
+        // 000_… section 7: 50 % of the air gap, v0 = 0.01 m/s in backward-whirl direction.
+        cases.push(("flywheel-rig.toml", 20_000.0, 10.0, [0.21e-3, 0.0, 0.0, -0.01]));
     }
     println!(
         "{:<16} {:>10} {:>10} {:>10} {:>8} {:>10}",
         "rig", "speed", "sim [s]", "wall [s]", "RTF", "steps"
     );
-    for (file, rpm, dur, brake) in cases {
+    for (file, rpm, dur, from) in cases {
         let path = rigs.join(file);
         let (cfg, _) = load(&path)?;
-        let c = cfg.backup_bearings[0].radial_clearance_m;
         let spec = DropSpec {
             speed_rad_s: rpm * RPM,
-            position_m: [0.0, 0.0],
-            velocity_m_s: [0.0, 0.0],
+            position_m: [from[0], from[1]],
+            velocity_m_s: [from[2], from[3]],
             duration_s: dur,
             output_rate_hz: 10_000.0,
-            brake,
+            brake: true,
             drive_hold_s: 0.0,
         };
-        let _ = c;
         let s = run_drop(&cfg, &spec, |_| Ok(())).map_err(|e| format!("{file}: {e}"))?;
         println!(
             "{:<16} {:>10.0} {:>10.1} {:>10.3} {:>8.1} {:>10}",

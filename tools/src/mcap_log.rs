@@ -228,6 +228,8 @@ impl<W: Write + Seek> PlantLog<W> {
             .profile("")
             .library(format!("amb-hil {}", env!("CARGO_PKG_VERSION")))
             .compression(Some(mcap::Compression::Zstd))
+            // Level 1: about half the CPU of the default for a few percent more bytes.
+            .compression_level(1)
             .create(out)?;
         let js = "jsonschema";
         let sb = w.add_schema("amb_hil.BearingTruth", js, BEARING_SCHEMA.as_bytes())?;
