@@ -8,6 +8,16 @@
 
 use crate::config::{BackupBearingConfig, BearingKind, DragConfig, Orbit, RotorSide};
 use crate::contact::{friction_sat, Damping, StaticCurve};
+use crate::elastomer::{ring_geometry_factor, PronySeries};
+
+/// A viscoelastic ring in series with a contact's static chain (001_… Fig. 5):
+/// force g·(E∞ x + Σ Eₖ (x − sₖ)) at ring deflection x with branch states sₖ.
+#[derive(Debug, Clone)]
+pub struct ElastomerRing {
+    pub prony: PronySeries,
+    /// Geometry factor of 001_… eq. 10 (stiffness = g · E).
+    pub g_m: f64,
+}
 
 /// Planetary geometry (000_… section 5, Fig. 3).
 #[derive(Debug, Clone)]
@@ -41,6 +51,8 @@ pub struct BackupBearing {
     pub spin_inertia: Option<f64>,
     pub drag: Option<DragConfig>,
     pub planetary: Option<Planetary>,
+    /// Elastomer ring of each planetary unit, if fitted.
+    pub elastomer: Option<ElastomerRing>,
     pub static_load_rating_n: Option<f64>,
     pub dynamic_load_rating_n: Option<f64>,
     pub allowed_displacement_m: Option<f64>,
@@ -62,6 +74,8 @@ pub struct ContactResult {
     pub rotor_torque_n_m: f64,
     /// Net torque on the contact's spinning part (friction minus drag).
     pub spin_torque_n_m: f64,
+    /// Deflection of the elastomer ring (0 without one).
+    pub elastomer_deflection_m: f64,
 }
 
 impl BackupBearing {
@@ -111,6 +125,16 @@ impl BackupBearing {
             damping: Damping::from_config(&c.damping),
             spin_inertia,
             drag,
+            elastomer: c
+                .planetary
+                .as_ref()
+                .and_then(|p| p.elastomer.as_ref())
+                .and_then(|e| {
+                    Some(ElastomerRing {
+                        prony: e.prony.clone()?,
+                        g_m: ring_geometry_factor(e.mean_diameter_m, e.width_m, e.thickness_m),
+                    })
+                }),
             planetary,
             static_load_rating_n: c.static_load_rating_n,
             dynamic_load_rating_n: c.dynamic_load_rating_n,
@@ -133,7 +157,9 @@ impl BackupBearing {
 
     /// Evaluate contact `j` for the rotor's relative position `r` and velocity `v`
     /// (rotor minus pedestal, at the bearing plane), spin speed Ω and the contact's
-    /// spin speed. `latched` is the impact speed of a contact already in progress.
+    /// spin speed. `latched` is the impact speed of a contact already in progress;
+    /// `el_states` the branch states of the contact's elastomer ring (empty without one).
+    #[allow(clippy::too_many_arguments)]
     #[inline]
     pub fn evaluate(
         &self,
@@ -143,7 +169,15 @@ impl BackupBearing {
         omega: f64,
         spin: f64,
         latched: Option<f64>,
+        el_states: &[f64],
     ) -> ContactResult {
+        // A ring that has not recovered from an earlier contact holds its roller back.
+        let ring = self.elastomer.as_ref().map(|e| {
+            let k = e.prony.instantaneous_stiffness(e.g_m);
+            let b = -e.prony.force(e.g_m, 0.0, el_states);
+            (k, b)
+        });
+        let x_free = ring.map_or(0.0, |(k, b)| b / k);
         // Geometry: penetration δ, the unit normal n along which the contact pushes the
         // rotor, the direction a from the rotor centre to the contact point, and the
         // sign of the spinning part's surface speed along t = ẑ × a.
@@ -152,7 +186,7 @@ impl BackupBearing {
                 let e = (r[0] * r[0] + r[1] * r[1]).sqrt();
                 let pen = e - self.clearance_m;
                 if pen <= 0.0 {
-                    return self.idle(pen, spin);
+                    return self.idle(pen, spin, x_free);
                 }
                 let a = [r[0] / e, r[1] / e];
                 // Sleeve against the race bore: the race surface moves with +ω along t.
@@ -164,14 +198,14 @@ impl BackupBearing {
                     (Orbit::Polygon, RotorSide::Inner) => {
                         let pen = r[0] * u[0] + r[1] * u[1] - self.clearance_m;
                         if pen <= 0.0 {
-                            return self.idle(pen, spin);
+                            return self.idle(pen, spin, x_free);
                         }
                         (pen, [-u[0], -u[1]], u, -1.0, p.roller_radius_m)
                     }
                     (Orbit::Polygon, RotorSide::Outer) => {
                         let pen = -(r[0] * u[0] + r[1] * u[1]) - self.clearance_m;
                         if pen <= 0.0 {
-                            return self.idle(pen, spin);
+                            return self.idle(pen, spin, x_free);
                         }
                         (pen, u, u, 1.0, p.roller_radius_m)
                     }
@@ -184,14 +218,14 @@ impl BackupBearing {
                             RotorSide::Inner => {
                                 let pen = self.sleeve_radius_m + p.roller_radius_m - dist;
                                 if pen <= 0.0 {
-                                    return self.idle(pen, spin);
+                                    return self.idle(pen, spin, x_free);
                                 }
                                 (pen, [-e[0], -e[1]], e, -1.0, p.roller_radius_m)
                             }
                             RotorSide::Outer => {
                                 let pen = dist + p.roller_radius_m - self.sleeve_radius_m;
                                 if pen <= 0.0 {
-                                    return self.idle(pen, spin);
+                                    return self.idle(pen, spin, x_free);
                                 }
                                 (pen, e, e, 1.0, p.roller_radius_m)
                             }
@@ -201,10 +235,18 @@ impl BackupBearing {
             }
         };
         let ddot = -(v[0] * n[0] + v[1] * n[1]);
-        let fs = self.curve.force(pen);
         // 000_… eq. 2 / 001_… eq. 8: F = F_static (1 + 1.5 α δ̇), never pulling.
         let beta = self.damping.beta(latched, ddot);
-        let fnorm = fs * (1.0 + beta * ddot).max(0.0);
+        let hc = (1.0 + beta * ddot).max(0.0);
+        let (fnorm, x_el) = match ring {
+            None => (self.curve.force(pen) * hc, 0.0),
+            Some((k, b)) => {
+                if pen <= x_free {
+                    return self.idle(pen, spin, x_free);
+                }
+                self.series_with_ring(pen, hc, k, b)
+            }
+        };
         let t = [-a[1], a[0]];
         // Slip of the rotor surface over the race, roller or bushing.
         let rotor_surface = v[0] * t[0] + v[1] * t[1] + omega * self.sleeve_radius_m;
@@ -225,18 +267,54 @@ impl BackupBearing {
             ny: n[1],
             rotor_torque_n_m: -ft * self.sleeve_radius_m,
             spin_torque_n_m: spin_sign * ft * spin_radius,
+            elastomer_deflection_m: x_el,
         };
         out.spin_torque_n_m -= self.drag_torque(spin, fnorm);
         out
     }
 
     #[inline]
-    fn idle(&self, pen: f64, spin: f64) -> ContactResult {
+    fn idle(&self, pen: f64, spin: f64, x_free: f64) -> ContactResult {
         ContactResult {
             penetration_m: pen,
             spin_torque_n_m: -self.drag_torque(spin, 0.0),
+            elastomer_deflection_m: x_free,
             ..Default::default()
         }
+    }
+
+    /// Force through the static chain in series with the ring, at total penetration
+    /// `pen` > x_free: find the ring deflection x with hc·F_chain(pen − x) = k x − b
+    /// (k the ring's instantaneous stiffness, b the pull of its relaxing branches).
+    /// The left side falls and the right side rises with x, so the root is unique in
+    /// (b/k, pen); safeguarded Newton on the piecewise-linear chain converges in a few
+    /// iterations. Returns (force, x).
+    fn series_with_ring(&self, pen: f64, hc: f64, k: f64, b: f64) -> (f64, f64) {
+        if hc <= 0.0 {
+            return (0.0, b / k);
+        }
+        let (mut lo, mut hi) = (b / k, pen);
+        let mut x = 0.5 * (lo + hi);
+        for _ in 0..60 {
+            let d = pen - x;
+            let g = hc * self.curve.force(d) - (k * x - b);
+            if g > 0.0 {
+                lo = x;
+            } else {
+                hi = x;
+            }
+            let slope = -hc * self.curve.stiffness(d) - k;
+            let mut next = x - g / slope;
+            if !(next > lo && next < hi) {
+                next = 0.5 * (lo + hi);
+            }
+            if (next - x).abs() <= 1e-16 + 1e-12 * x.abs() {
+                x = next;
+                break;
+            }
+            x = next;
+        }
+        ((k * x - b).max(0.0), x)
     }
 
     /// 000_… eq. 4: M_drag = M0 + M1 with the Schaeffler catalogue forms (see
@@ -256,7 +334,11 @@ impl BackupBearing {
         } * d.bearings as f64;
         let m1_nmm = d.f1 * load_n * dm_mm;
         // Smoothed sign; tanh is exactly ±1 in f64 beyond |x| ≈ 19.
-        let sign = if speed.abs() > 20.0 { speed.signum() } else { speed.tanh() };
+        let sign = if speed.abs() > 20.0 {
+            speed.signum()
+        } else {
+            speed.tanh()
+        };
         (m0_nmm + m1_nmm) * 1e-3 * sign
     }
 }
@@ -283,7 +365,10 @@ mod tests {
     fn fast_cbrt_is_exact_to_rounding() {
         for &x in &[1e-9, 0.001, 1.0, 2.0, 27.0, 2000.0, 6.4e5, 1e7, 3.3e12] {
             let y = super::cbrt(x);
-            assert!((y - f64::cbrt(x)).abs() <= 4.0 * f64::EPSILON * y, "{x}: {y}");
+            assert!(
+                (y - f64::cbrt(x)).abs() <= 4.0 * f64::EPSILON * y,
+                "{x}: {y}"
+            );
         }
         assert_eq!(super::cbrt(0.0), 0.0);
     }

@@ -277,6 +277,26 @@ pub struct PlanetaryConfig {
     /// Drag of the unit's two ball bearings (000_… eq. 4).
     #[serde(default)]
     pub roller_drag: Option<DragConfig>,
+    /// Optional elastomer ring in series with each unit's bearings (001_… Fig. 5, eq. 10).
+    #[serde(default)]
+    pub elastomer: Option<ElastomerRingConfig>,
+}
+
+/// A rectangular elastomer ring around the unit's bearings: stiffness
+/// k(t) = π D_m E(t) (w / 6h) (5 + (w/h)²) (001_… eq. 10) with E(t) the material's Prony
+/// series (001_… eq. 5).
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ElastomerRingConfig {
+    /// A material name (`fkm`, `vmq`, `epdm`: `<rig dir>/../materials/<name>.toml`) or a
+    /// path to a material file relative to the rig file.
+    pub material: String,
+    pub mean_diameter_m: f64,
+    pub width_m: f64,
+    pub thickness_m: f64,
+    /// Filled in at load time from the material file.
+    #[serde(skip)]
+    pub prony: Option<crate::elastomer::PronySeries>,
 }
 
 #[derive(Debug, Clone, Deserialize)]
@@ -528,11 +548,22 @@ impl RigConfig {
             key: "(file)".into(),
             message: format!("cannot read: {e}"),
         })?;
-        Self::from_toml_str(&text, &file)
+        Self::from_toml_str_at(&text, &file, path.parent())
     }
 
-    /// Parse and validate TOML text; `file` is only used in error messages.
+    /// Parse and validate TOML text; `file` is only used in error messages. Material
+    /// files are looked up relative to the current directory.
     pub fn from_toml_str(text: &str, file: &str) -> Result<RigConfig, ConfigError> {
+        Self::from_toml_str_at(text, file, None)
+    }
+
+    /// As [`from_toml_str`](Self::from_toml_str), with material files looked up
+    /// relative to `base_dir` (the rig file's folder).
+    pub fn from_toml_str_at(
+        text: &str,
+        file: &str,
+        base_dir: Option<&Path>,
+    ) -> Result<RigConfig, ConfigError> {
         let de = toml::Deserializer::parse(text).map_err(|e| ConfigError {
             file: file.into(),
             key: "(syntax)".into(),
@@ -550,12 +581,50 @@ impl RigConfig {
                 message: one_line(&e.into_inner().to_string()),
             }
         })?;
+        let mut cfg = cfg;
         cfg.validate().map_err(|(key, message)| ConfigError {
             file: file.into(),
             key,
             message,
         })?;
+        cfg.resolve_materials(file, base_dir)?;
         Ok(cfg)
+    }
+
+    /// Load the elastomer materials that planetary units refer to.
+    fn resolve_materials(
+        &mut self,
+        file: &str,
+        base_dir: Option<&Path>,
+    ) -> Result<(), ConfigError> {
+        let base = base_dir.map(Path::to_path_buf).unwrap_or_default();
+        for (i, b) in self.backup_bearings.iter_mut().enumerate() {
+            let Some(el) = b.planetary.as_mut().and_then(|p| p.elastomer.as_mut()) else {
+                continue;
+            };
+            let key = format!("backup_bearings[{i}].planetary.elastomer.material");
+            let path = if el.material.contains('/') || el.material.ends_with(".toml") {
+                base.join(&el.material)
+            } else {
+                base.join("..")
+                    .join("materials")
+                    .join(format!("{}.toml", el.material.to_lowercase()))
+            };
+            if !path.is_file() {
+                return Err(ConfigError {
+                    file: file.into(),
+                    key,
+                    message: format!("material file {} not found", path.display()),
+                });
+            }
+            let m = crate::elastomer::Material::load(&path).map_err(|e| ConfigError {
+                file: file.into(),
+                key: key.clone(),
+                message: format!("in material file: {e}"),
+            })?;
+            el.prony = Some(m.prony());
+        }
+        Ok(())
     }
 
     /// Number of FE nodes of the shaft.
@@ -874,6 +943,11 @@ impl RigConfig {
                             &format!("{kp}.roller_radius_m"),
                             "outer rotor: the rollers do not fit inside the rotor bore (sleeve_radius_m)",
                         );
+                    }
+                    if let Some(e) = &p.elastomer {
+                        v.positive(&format!("{kp}.elastomer.mean_diameter_m"), e.mean_diameter_m);
+                        v.positive(&format!("{kp}.elastomer.width_m"), e.width_m);
+                        v.positive(&format!("{kp}.elastomer.thickness_m"), e.thickness_m);
                     }
                     if let Some(d) = &p.roller_drag {
                         v.non_negative(&format!("{kp}.roller_drag.f0"), d.f0);

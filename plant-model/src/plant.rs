@@ -113,6 +113,13 @@ pub struct Model {
     contact_base: Vec<usize>,
     /// Spin state (race or roller) of each contact.
     spin_idx: Vec<Option<usize>>,
+    /// Elastomer rings: per contact, the range of its branch states in `el_states`.
+    /// These are discrete states, advanced exactly after every accepted step (see
+    /// `advance_elastomers`), not integrated by the Runge–Kutta stages.
+    el_range: Vec<std::ops::Range<usize>>,
+    el_states: Vec<f64>,
+    el_prev_x: Vec<f64>,
+    el_t_prev: f64,
     pedestals: Vec<Option<Pedestal>>,
     lin_ports: Vec<(Port, f64)>,
     amb_ports: Vec<Port>,
@@ -181,6 +188,15 @@ impl Model {
             }
         }
         let nc = spin_idx.len();
+        let mut el_range = Vec::with_capacity(nc);
+        let mut n_el = 0;
+        for b in &bearings {
+            let terms = b.elastomer.as_ref().map_or(0, |e| e.prony.state_count());
+            for _ in 0..b.contacts() {
+                el_range.push(n_el..n_el + terms);
+                n_el += terms;
+            }
+        }
         let mut pedestals = Vec::new();
         for b in &cfg.backup_bearings {
             pedestals.push(b.pedestal.clone().map(|p| {
@@ -282,6 +298,10 @@ impl Model {
             bearing_ports,
             contact_base,
             spin_idx,
+            el_range,
+            el_states: vec![0.0; n_el],
+            el_prev_x: vec![0.0; nc],
+            el_t_prev: 0.0,
             pedestals,
             lin_ports,
             amb_ports,
@@ -346,6 +366,34 @@ impl Model {
         }
     }
 
+    /// Advance the elastomer branch states over the accepted step that ended at `t`,
+    /// exactly for a ring deflection varying linearly across the step (first-order
+    /// operator splitting: the stages saw the states frozen). Returns whether any ring
+    /// exists, i.e. whether the right-hand side changed.
+    fn advance_elastomers(&mut self, t: f64) -> bool {
+        if self.el_states.is_empty() {
+            return false;
+        }
+        let dt = t - self.el_t_prev;
+        for (b, bb) in self.bearings.iter().enumerate() {
+            let Some(ring) = &bb.elastomer else { continue };
+            for j in 0..bb.contacts() {
+                let ci = self.contact_base[b] + j;
+                let x1 = self.contacts[ci].elastomer_deflection_m;
+                let x0 = self.el_prev_x[ci];
+                ring.prony.advance_linear(
+                    x0,
+                    x1,
+                    dt,
+                    &mut self.el_states[self.el_range[ci].clone()],
+                );
+                self.el_prev_x[ci] = x1;
+            }
+        }
+        self.el_t_prev = t;
+        true
+    }
+
     /// (normal, tangential) force of bearing b at the last evaluation: the contact's own,
     /// or for planetary units the magnitudes of the resultant normal and friction forces.
     #[inline]
@@ -387,7 +435,10 @@ impl Model {
                 if let (Some(si), Some(inertia)) = (self.spin_idx[ci], bb.spin_inertia) {
                     e += 0.5 * inertia * y[si].powi(2);
                 }
-                let pen = bb.evaluate(j, r, [0.0; 2], 0.0, 0.0, None).penetration_m;
+                let el = &self.el_states[self.el_range[ci].clone()];
+                let pen = bb
+                    .evaluate(j, r, [0.0; 2], 0.0, 0.0, None, el)
+                    .penetration_m;
                 e += bb.curve.potential(pen);
             }
             if let Some(ped) = &self.pedestals[b] {
@@ -438,7 +489,8 @@ impl System for Model {
             for j in 0..bb.contacts() {
                 let ci = self.contact_base[b] + j;
                 let spin = self.spin_idx[ci].map_or(0.0, |i| y[i]);
-                let c = bb.evaluate(j, r, v, omega, spin, self.latched[ci]);
+                let el = &self.el_states[self.el_range[ci].clone()];
+                let c = bb.evaluate(j, r, v, omega, spin, self.latched[ci], el);
                 fx += c.fx_n;
                 fy += c.fy_n;
                 rotor_torque += c.rotor_torque_n_m;
@@ -599,6 +651,9 @@ impl Plant {
         self.y[md.omega_idx()] = ic.speed_rad_s;
         self.t = 0.0;
         self.model.latched.iter_mut().for_each(|l| *l = None);
+        self.model.el_states.iter_mut().for_each(|s| *s = 0.0);
+        self.model.el_prev_x.iter_mut().for_each(|x| *x = 0.0);
+        self.model.el_t_prev = 0.0;
         self.integ.invalidate();
         self.integ.stats = Stats {
             min_step_s: f64::INFINITY,
@@ -629,7 +684,7 @@ impl Plant {
             &mut self.t,
             &mut self.y,
             t_end,
-            |model, _t, _y| {
+            |model, t, _y| {
                 // The last evaluation was at the accepted state: track peaks, latch impacts.
                 for (b, bo) in peaks.iter_mut().enumerate() {
                     bo.peak_normal_force_n = bo.peak_normal_force_n.max(model.bearing_force(b).0);
@@ -651,7 +706,7 @@ impl Plant {
                         changed = true;
                     }
                 }
-                changed
+                changed | model.advance_elastomers(t)
             },
         )?;
         self.refresh_output();

@@ -74,7 +74,10 @@ fn bearing(orbit: &str, side: &str, chain: &str) -> BackupBearing {
 
 fn pens(b: &BackupBearing, r: [f64; 2]) -> Vec<f64> {
     (0..b.contacts())
-        .map(|j| b.evaluate(j, r, [0.0; 2], 0.0, 0.0, None).penetration_m)
+        .map(|j| {
+            b.evaluate(j, r, [0.0; 2], 0.0, 0.0, None, &[])
+                .penetration_m
+        })
         .collect()
 }
 
@@ -86,7 +89,7 @@ fn polygon_orbit_contacts() {
     let p = pens(&b, [C + 10e-6, 0.0]);
     assert!((p[0] - 10e-6).abs() < 1e-15);
     assert!(p[1..].iter().all(|&x| x < 0.0));
-    let f = b.evaluate(0, [C + 10e-6, 0.0], [0.0; 2], 0.0, 0.0, None);
+    let f = b.evaluate(0, [C + 10e-6, 0.0], [0.0; 2], 0.0, 0.0, None, &[]);
     assert!((f.fx_n + 1.0e7 * 10e-6).abs() < 1e-6 && f.fy_n.abs() < 1e-9);
     // Towards a vertex (30°): the polygon reaches c / cos 30°.
     let vertex = C / (30f64.to_radians().cos());
@@ -131,7 +134,7 @@ fn outer_rotor_touches_the_unit_it_moves_away_from() {
         let p = pens(&b, r);
         assert!((p[0] - 10e-6).abs() < 1e-9, "{orbit}: {p:?}");
         assert!(p[1..].iter().all(|&x| x < 1e-12), "{orbit}: {p:?}");
-        let f = b.evaluate(0, r, [0.0; 2], 0.0, 0.0, None);
+        let f = b.evaluate(0, r, [0.0; 2], 0.0, 0.0, None, &[]);
         assert!(
             f.fx_n > 0.0 && (f.fx_n - 1.0e7 * p[0]).abs() < 1e-3,
             "{orbit}: {}",
@@ -203,5 +206,53 @@ fn rollers_spin_up_opposite_to_an_inner_rotor() {
     assert!(
         o.units[0][3].roller_speed_rad_s.abs() < 1e-9,
         "unit 3 never touched"
+    );
+}
+
+#[test]
+fn elastomer_ring_sags_to_its_relaxed_stiffness() {
+    // A horizontal rotor resting on the bottom unit of each plane, FKM ring in series
+    // with the linear chain (001_… eq. 10 with D = 28.5 mm, w = 8 mm, h = 2 mm gives
+    // about the 8e6 N/m of 001_… section 5.4). After the ring has relaxed (longest
+    // τ = 0.53 s), the sag is c + W/2 (1/k_chain + 1/(g E∞)).
+    let ring = "[backup_bearings.planetary.elastomer]\nmaterial = \"../configs/materials/fkm.toml\"\nmean_diameter_m = 0.0285\nwidth_m = 0.008\nthickness_m = 0.002\n";
+    let text = toml("polygon", "inner", LINEAR)
+        .replace("orientation = \"vertical\"", "orientation = \"horizontal\"")
+        .replace("units = 6", "units = 6\nangle_offset_deg = -90.0")
+        .replace(
+            "{ model = \"none\" }",
+            "{ model = \"restitution\", coefficient_of_restitution = 0.5 }",
+        )
+        .replace(
+            "rotor_side = \"inner\"",
+            &format!("rotor_side = \"inner\"\n{ring}"),
+        );
+    let cfg = RigConfig::from_toml_str(&text, "<ring>").unwrap();
+    let mut p = Plant::new(&cfg).unwrap();
+    let ring_b = p.bearings()[0].elastomer.clone().expect("ring loaded");
+    let k_relaxed = ring_b.g_m * ring_b.prony.e_inf_pa;
+    let k_glassy = ring_b.prony.instantaneous_stiffness(ring_b.g_m);
+    assert!(k_relaxed > 5e6 && k_relaxed < 1.2e7, "{k_relaxed:e}");
+    assert!(
+        k_glassy > 100.0 * k_relaxed,
+        "FKM rises by more than two decades"
+    );
+    let w_half = p.properties().mass_kg * 9.81 / 2.0;
+    p.set_initial(InitialCondition {
+        speed_rad_s: 0.0,
+        position_m: [0.0, -C],
+        velocity_m_s: [0.0; 2],
+    });
+    let input = p.idle_input();
+    for _ in 0..4000 {
+        p.step(1e-3, &input).unwrap();
+    }
+    let o = p.output();
+    let sag = -o.bearings[0].y_m - C;
+    let expected = w_half / 1.0e7 + w_half / k_relaxed;
+    assert!((o.units[0][0].normal_force_n - w_half).abs() / w_half < 0.01);
+    assert!(
+        (sag - expected).abs() / expected < 0.02,
+        "sag {sag:e} vs {expected:e}"
     );
 }
