@@ -343,9 +343,10 @@ impl BackupBearing {
     }
 }
 
-/// Cube root of x ≥ 0 to full f64 precision: a bit-level first guess and four Newton
-/// steps. The drag law needs (ν n)^(2/3) for every contact at every evaluation, and the
-/// library `cbrt` of this target is a slow software routine.
+/// Cube root of x ≥ 0 to 1e-12 relative: a bit-level first guess (within a few
+/// percent) and three Newton steps. The drag law needs (ν n)^(2/3) for every contact
+/// at every evaluation, and the library `cbrt` of this target is a slow software
+/// routine; the catalogue drag law itself is good to some ten percent.
 #[inline]
 pub fn cbrt(x: f64) -> f64 {
     if x <= 0.0 || !x.is_finite() {
@@ -353,7 +354,7 @@ pub fn cbrt(x: f64) -> f64 {
     }
     // Divide the exponent by three: within a few percent.
     let mut y = f64::from_bits(x.to_bits() / 3 + 0x2A9F_7893_782D_A1CE);
-    for _ in 0..4 {
+    for _ in 0..3 {
         y -= (y * y * y - x) / (3.0 * y * y);
     }
     y
@@ -362,13 +363,10 @@ pub fn cbrt(x: f64) -> f64 {
 #[cfg(test)]
 mod tests {
     #[test]
-    fn fast_cbrt_is_exact_to_rounding() {
+    fn fast_cbrt_matches_the_library_cbrt() {
         for &x in &[1e-9, 0.001, 1.0, 2.0, 27.0, 2000.0, 6.4e5, 1e7, 3.3e12] {
             let y = super::cbrt(x);
-            assert!(
-                (y - f64::cbrt(x)).abs() <= 4.0 * f64::EPSILON * y,
-                "{x}: {y}"
-            );
+            assert!((y - f64::cbrt(x)).abs() <= 1e-12 * y, "{x}: {y}");
         }
         assert_eq!(super::cbrt(0.0), 0.0);
     }
