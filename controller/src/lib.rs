@@ -1,1 +1,35 @@
+//! amb-controller: the AMB control loop and its supervisor, without I/O, clocks or
+//! allocation after construction.
+//!
+//! | module | idea |
+//! |---|---|
+//! | [`filters`] | Tustin second-order sections: low-pass, notch, lead-lag, general biquad |
+//! | [`pid`] | PID with filtered derivative, anti-windup, setpoint weights, current limit |
+//! | [`axis`] | one axis: PID → up to 4 sections → current limit |
+//! | [`transform`] | sensor axes/planes → bearing axes/actuator planes (rigid rotor) |
+//! | [`layout`] | numbering of the control axes and the amplifier-enable mask |
+//! | [`supervisor`] | operating states, operator commands and refusals, drop patterns, alarms |
+//! | [`watchdog`] | missed and late sensor samples |
+//! | [`config`] | the `[controller]` section of a rig file and its validation |
+//! | [`controller`] | `Controller::step`: sample in, command out |
+//!
+//! The controller never sees the plant's types: it talks to a rig (real or
+//! co-simulated) only through [`SensorSample`] and [`Command`].
 
+pub mod axis;
+pub mod config;
+pub mod controller;
+pub mod filters;
+pub mod layout;
+pub mod pid;
+pub mod supervisor;
+pub mod transform;
+pub mod watchdog;
+
+pub use config::{AxisConfig, ConfigError, ControllerConfig, RadialAmbConfig, SensorPlaneConfig};
+pub use controller::{Command, Controller, SensorSample};
+pub use layout::{AxisMask, BearingAxis};
+pub use supervisor::{
+    AlarmFlags, CoastDownPlan, DropAt, DropPattern, Event, OperatorCommand, Refusal, RefusalReason,
+    State,
+};

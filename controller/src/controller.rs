@@ -1,0 +1,272 @@
+//! The controller as one fixed-rate step: sensor sample in, command out.
+//!
+//! Each `step` runs, in this order: the watchdog on the sample's cycle counter, the
+//! channel validity check, the sensor → bearing transform, the supervisor (state,
+//! setpoints, enable mask, drive and brake), then the axis controllers of the enabled
+//! axes. Disabled axes are held in reset, so an axis that comes back (next lift-off)
+//! starts without stale integrator or filter state.
+//!
+//! Why no I/O, clocks or allocation here: the same code runs against the co-simulated
+//! plant and against a real rig at 10 kHz; everything is sized at construction
+//! (heapless events, fixed arrays of at most five axes) and time is the sample's.
+
+use crate::axis::AxisController;
+use crate::config::{build, ConfigError, ControllerConfig};
+use crate::layout::{AxisLayout, AxisMask, AXIAL_AXIS, MAX_AXES, MAX_SENSOR_PLANES};
+use crate::supervisor::{
+    AlarmFlags, Event, EventLog, OperatorCommand, Refusal, State, Supervisor, SupervisorInput,
+};
+use crate::transform::SensorToBearing;
+use crate::watchdog::Watchdog;
+
+/// One sensor frame.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SensorSample {
+    /// Sequence counter of the sensor frames (the watchdog's input).
+    pub cycle: u32,
+    /// Rig (scenario) time of the sample, s.
+    pub time_s: f64,
+    /// Displacement per radial sensor plane in its sensor axes, m.
+    pub radial_m: [[f64; 2]; MAX_SENSOR_PLANES],
+    /// Axial displacement, m.
+    pub axial_m: f64,
+    /// Spin speed, rad/s.
+    pub speed_rad_s: f64,
+    /// Per channel: the sensor electronics report a good reading.
+    pub radial_valid: [[bool; 2]; MAX_SENSOR_PLANES],
+    pub axial_valid: bool,
+    pub speed_valid: bool,
+}
+
+impl SensorSample {
+    /// All channels valid, rotor centred and at rest.
+    pub fn new(cycle: u32, time_s: f64) -> SensorSample {
+        SensorSample {
+            cycle,
+            time_s,
+            radial_m: [[0.0; 2]; MAX_SENSOR_PLANES],
+            axial_m: 0.0,
+            speed_rad_s: 0.0,
+            radial_valid: [[true; 2]; MAX_SENSOR_PLANES],
+            axial_valid: true,
+            speed_valid: true,
+        }
+    }
+}
+
+/// What the controller tells the amplifiers, the drive and the brake this cycle.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Command {
+    /// Cycle counter of the sample this command answers.
+    pub cycle: u32,
+    pub time_s: f64,
+    /// Control current per control axis (see [`crate::layout`]), A; 0 where disabled.
+    pub current_a: [f64; MAX_AXES],
+    /// Amplifier enable, bit per control axis.
+    pub enable_mask: AxisMask,
+    pub drive_enabled: bool,
+    pub speed_setpoint_rad_s: f64,
+    pub brake_engaged: bool,
+    /// Requested brake torque (opposing the rotation), N·m.
+    pub brake_torque_n_m: f64,
+    pub state: State,
+    pub armed: bool,
+    /// Latched alarms.
+    pub alarms: AlarmFlags,
+    /// What happened this cycle (and the accepted commands since the last one).
+    pub events: EventLog,
+    /// Measured position per control axis in bearing axes, m (for logging).
+    pub position_m: [f64; MAX_AXES],
+    /// Position setpoint per control axis, m.
+    pub setpoint_m: [f64; MAX_AXES],
+    /// Axes whose current was limited this cycle.
+    pub saturated: AxisMask,
+}
+
+impl Default for Command {
+    fn default() -> Self {
+        Command {
+            cycle: 0,
+            time_s: 0.0,
+            current_a: [0.0; MAX_AXES],
+            enable_mask: AxisMask::NONE,
+            drive_enabled: false,
+            speed_setpoint_rad_s: 0.0,
+            brake_engaged: false,
+            brake_torque_n_m: 0.0,
+            state: State::Landed,
+            armed: false,
+            alarms: AlarmFlags::NONE,
+            events: EventLog::default(),
+            position_m: [0.0; MAX_AXES],
+            setpoint_m: [0.0; MAX_AXES],
+            saturated: AxisMask::NONE,
+        }
+    }
+}
+
+#[derive(Debug, Clone)]
+pub struct Controller {
+    loop_rate_hz: f64,
+    layout: AxisLayout,
+    planes: usize,
+    transform: SensorToBearing,
+    axes: [Option<AxisController>; MAX_AXES],
+    supervisor: Supervisor,
+    watchdog: Watchdog,
+    out: Command,
+}
+
+impl Controller {
+    /// Validate the configuration and build every stage; allocation ends here.
+    pub fn new(config: &ControllerConfig) -> Result<Controller, ConfigError> {
+        let built = build(config)?;
+        let supervisor = Supervisor::new(
+            config.supervisor,
+            config.scenario,
+            built.layout,
+            config.loop_rate_hz,
+        )
+        .map_err(|e| ConfigError {
+            key: format!("controller.{}", e.key),
+            message: if e.value.is_nan() {
+                e.problem.to_string()
+            } else {
+                format!("{} (got {})", e.problem, e.value)
+            },
+        })?;
+        Ok(Controller {
+            loop_rate_hz: config.loop_rate_hz,
+            layout: built.layout,
+            planes: config.sensor_planes.len(),
+            transform: built.transform,
+            axes: built.axes,
+            supervisor,
+            watchdog: Watchdog::new(config.watchdog.max_consecutive_missed),
+            out: Command::default(),
+        })
+    }
+
+    /// An operator command, applied at once; its events come with the next step.
+    pub fn command(&mut self, command: OperatorCommand) -> Result<(), Refusal> {
+        self.supervisor.command(command)
+    }
+
+    /// One loop period.
+    pub fn step(&mut self, input: &SensorSample) -> &Command {
+        let out = &mut self.out;
+        out.events.clear();
+
+        let wd = self.watchdog.observe(input.cycle);
+        if wd.missed > 0 {
+            out.events.push(Event::SamplesMissed { count: wd.missed });
+        }
+        let mut alarms = AlarmFlags::NONE;
+        if wd.alarm {
+            alarms = alarms.union(AlarmFlags::WATCHDOG);
+        }
+        if !channels_good(input, self.planes, self.layout.axial) {
+            alarms = alarms.union(AlarmFlags::SENSOR_FAULT);
+        }
+
+        let radial = self.transform.apply(&input.radial_m);
+        let mut position_m = [0.0; MAX_AXES];
+        for a in 0..self.layout.radial_ambs {
+            position_m[2 * a] = radial[a][0];
+            position_m[2 * a + 1] = radial[a][1];
+        }
+        if self.layout.axial {
+            position_m[AXIAL_AXIS] = input.axial_m;
+        }
+
+        let sup = self.supervisor.update(
+            &SupervisorInput {
+                time_s: input.time_s,
+                speed_rad_s: if input.speed_valid {
+                    input.speed_rad_s
+                } else {
+                    f64::NAN
+                },
+                position_m,
+                alarms,
+            },
+            &mut out.events,
+        );
+
+        let mut saturated = AxisMask::NONE;
+        for (i, axis) in self.axes.iter_mut().enumerate() {
+            out.current_a[i] = match axis {
+                Some(ax) if sup.enable_mask.contains(i) => {
+                    let i_a = ax.step(sup.setpoint_m[i], position_m[i]);
+                    if ax.is_saturated() {
+                        saturated = saturated.union(AxisMask::axis(i));
+                        self.supervisor.note_saturation(i, &mut out.events);
+                    }
+                    i_a
+                }
+                Some(ax) => {
+                    ax.reset();
+                    0.0
+                }
+                None => 0.0,
+            };
+        }
+
+        out.cycle = input.cycle;
+        out.time_s = input.time_s;
+        out.enable_mask = sup.enable_mask;
+        out.drive_enabled = sup.drive_enabled;
+        out.speed_setpoint_rad_s = sup.speed_setpoint_rad_s;
+        out.brake_engaged = sup.brake_engaged;
+        out.brake_torque_n_m = sup.brake_torque_n_m;
+        out.state = sup.state;
+        out.armed = sup.armed;
+        out.alarms = sup.alarms;
+        out.position_m = position_m;
+        out.setpoint_m = sup.setpoint_m;
+        out.saturated = saturated;
+        &self.out
+    }
+
+    /// The last command (as returned by the last `step`).
+    pub fn last_command(&self) -> &Command {
+        &self.out
+    }
+
+    pub fn state(&self) -> State {
+        self.supervisor.state()
+    }
+
+    pub fn layout(&self) -> AxisLayout {
+        self.layout
+    }
+
+    pub fn loop_rate_hz(&self) -> f64 {
+        self.loop_rate_hz
+    }
+
+    pub fn supervisor(&self) -> &Supervisor {
+        &self.supervisor
+    }
+
+    pub fn watchdog(&self) -> &Watchdog {
+        &self.watchdog
+    }
+
+    pub fn transform(&self) -> &SensorToBearing {
+        &self.transform
+    }
+
+    /// The controller of control axis `index`, if configured.
+    pub fn axis(&self, index: usize) -> Option<&AxisController> {
+        self.axes.get(index).and_then(Option::as_ref)
+    }
+}
+
+/// Every configured channel flagged valid and finite.
+fn channels_good(s: &SensorSample, planes: usize, axial: bool) -> bool {
+    let radial =
+        (0..planes).all(|p| (0..2).all(|k| s.radial_valid[p][k] && s.radial_m[p][k].is_finite()));
+    let axial = !axial || (s.axial_valid && s.axial_m.is_finite());
+    radial && axial && s.speed_valid && s.speed_rad_s.is_finite()
+}

@@ -1,0 +1,412 @@
+//! The whole controller: the documented `[controller]` TOML, configuration errors with
+//! their key paths, and closed-loop runs against a test-local rigid-body stand-in
+//! (one mass per bearing axis, PM negative stiffness, gravity on 45° axes, a stiff
+//! backup-bearing stop). The stand-in is not the plant model: the controller may not
+//! depend on it, and these tests check the controller, not the rotor dynamics.
+
+mod common;
+
+use amb_controller::layout::MAX_AXES;
+use amb_controller::supervisor::{AlarmFlags, DropCause, Event};
+use amb_controller::{
+    AxisMask, BearingAxis, Controller, ControllerConfig, DropPattern, OperatorCommand as Cmd,
+    SensorSample, State,
+};
+use common::{fixture, fixture_text, RigFile};
+
+const FS: f64 = 10_000.0;
+
+fn parse(text: &str) -> Result<ControllerConfig, String> {
+    toml::from_str::<RigFile>(text)
+        .map(|r| r.controller)
+        .map_err(|e| e.to_string())
+}
+
+#[test]
+fn the_documented_toml_builds_a_five_axis_controller() {
+    let cfg = fixture();
+    assert_eq!(cfg.loop_rate_hz, 10_000.0);
+    assert_eq!(cfg.ambs.len(), 2);
+    let c = Controller::new(&cfg).unwrap();
+    assert_eq!(c.layout().all(), AxisMask(0b11111));
+    for i in 0..MAX_AXES {
+        let axis = c.axis(i).unwrap();
+        assert_eq!(
+            axis.sections().len(),
+            if i == 4 { 1 } else { 2 },
+            "axis {i}"
+        );
+    }
+    assert_eq!(c.axis(4).unwrap().max_current_a(), 2.0);
+    // The TOML first-order biquad (τ = 63.66 µs) is the 2.5 kHz first-order low-pass.
+    let (b, a) = c.axis(3).unwrap().sections()[1].coefficients();
+    assert_eq!(a[2], 0.0);
+    let dc = b.iter().sum::<f64>() / a.iter().sum::<f64>();
+    assert!((dc - 1.0).abs() < 1e-12);
+}
+
+#[test]
+fn configuration_errors_name_the_key_and_the_problem() {
+    let base = fixture_text();
+    let with = |from: &str, to: &str, nth: usize| {
+        let at = base
+            .match_indices(from)
+            .nth(nth)
+            .unwrap_or_else(|| panic!("{from}"))
+            .0;
+        let mut t = base.clone();
+        t.replace_range(at..at + from.len(), to);
+        t
+    };
+    let cases: Vec<(String, &str, &str)> = vec![
+        (with("kp_a_per_m = 20000.0", "kp_a_per_m = -1.0", 0), "controller.ambs[0].x.kp_a_per_m", "≥ 0"),
+        (
+            with("frequency_hz = 926.0", "frequency_hz = 6000.0", 3),
+            "controller.ambs[1].y.filters[0]",
+            "Nyquist",
+        ),
+        (with("bias_current_a = 2.5", "bias_current_a = 1.5", 0), "controller.axial.max_current_a", "bias"),
+        (with("position_m = 0.512", "position_m = 0.11", 0), "controller.sensor_planes[1].position_m", "same position"),
+        (
+            with("lift_off_rate_m_s = 1.0e-3", "lift_off_rate_m_s = 0.0", 0),
+            "controller.supervisor.lift_off_rate_m_s",
+            "> 0",
+        ),
+        (
+            with("pattern = { kind = \"all-axes\" }", "pattern = { kind = \"one-amb\", amb = 2 }", 0),
+            "controller.scenario.pattern.amb",
+            "not configured",
+        ),
+        (with("loop_rate_hz = 10000.0", "loop_rate_hz = 0.0", 0), "controller.loop_rate_hz", "> 0"),
+        (
+            with("loop_rate_hz = 10000.0", "loop_rate_hz = 5000.0", 0),
+            "controller.ambs[0].x.filters[1]",
+            "Nyquist",
+        ),
+        (
+            with("derivative_filter_s = 1.0e-4", "derivative_filter_s = 1.0e-5", 0),
+            "controller.ambs[0].x.derivative_filter_s",
+            "rings at Nyquist",
+        ),
+        (
+            with("tracking_time_s = 2.0e-3", "tracking_time_s = 1.0e-5", 0),
+            "controller.ambs[1].x.anti_windup.tracking_time_s",
+            "over-corrects",
+        ),
+        (
+            with(
+                "filters = [{ type = \"low-pass\", frequency_hz = 2000.0, damping = 0.7 }]",
+                "filters = [{ type = \"low-pass\", frequency_hz = 2000.0, damping = 0.7 }, { type = \"low-pass\", frequency_hz = 2000.0, damping = 0.7 }, { type = \"low-pass\", frequency_hz = 2000.0, damping = 0.7 }, { type = \"low-pass\", frequency_hz = 2000.0, damping = 0.7 }, { type = \"low-pass\", frequency_hz = 2000.0, damping = 0.7 }]",
+                0,
+            ),
+            "controller.axial.filters",
+            "at most 4",
+        ),
+        (
+            with("max_speed_rad_s = 3141.6", "max_speed_rad_s = 3000.0", 0),
+            "controller.scenario.drop_at.speed_rad_s",
+            "never reached",
+        ),
+    ];
+    for (text, key, problem) in &cases {
+        let cfg = parse(text).unwrap();
+        let e = Controller::new(&cfg)
+            .err()
+            .unwrap_or_else(|| panic!("{key}: accepted"));
+        assert_eq!(e.key, *key, "{e}");
+        assert!(e.message.contains(problem), "{key}: {e}");
+    }
+    // Misspelt keys are parse errors, not silently defaulted.
+    let e = parse(&with("kd_a_s_per_m = 27.0", "kd_a_per_m = 27.0", 0)).unwrap_err();
+    assert!(e.contains("unknown field `kd_a_per_m`"), "{e}");
+    let e = parse(&with("type = \"notch\"", "type = \"notchh\"", 0)).unwrap_err();
+    assert!(e.contains("notchh"), "{e}");
+}
+
+/// Rigid-body stand-in: per bearing axis `m x'' = k_i i + k_s x + F_g + F_stop`.
+struct StandIn {
+    x: [f64; MAX_AXES],
+    v: [f64; MAX_AXES],
+    speed: f64,
+    cycle: u32,
+}
+
+const MASS_KG: [f64; MAX_AXES] = [14.5, 14.5, 14.5, 14.5, 29.0];
+const KI_N_A: f64 = 200.0;
+const KS_N_M: [f64; MAX_AXES] = [1.93e6, 1.93e6, 1.93e6, 1.93e6, 0.0];
+/// Gravity on the 45° axes: −g/√2 on both.
+const G_AXIS: [f64; MAX_AXES] = [-6.9367, -6.9367, -6.9367, -6.9367, 0.0];
+const STOP_M: [f64; MAX_AXES] = [6.4e-5, 6.4e-5, 6.4e-5, 6.4e-5, 2.0e-4];
+const SENSOR_Z: [f64; 2] = [0.11, 0.512];
+const AMB_Z: [f64; 2] = [0.14, 0.452];
+
+impl StandIn {
+    fn resting() -> StandIn {
+        StandIn {
+            x: [-STOP_M[0], -STOP_M[1], -STOP_M[2], -STOP_M[3], 0.0],
+            v: [0.0; MAX_AXES],
+            speed: 0.0,
+            cycle: 0,
+        }
+    }
+
+    fn sample(&mut self) -> SensorSample {
+        let mut s = SensorSample::new(self.cycle, self.cycle as f64 / FS);
+        self.cycle += 1;
+        // The rotor is rigid: the sensor planes see the line through both AMB planes
+        // (sensor and bearing axes are both at 45°, so no rotation).
+        for (p, zs) in SENSOR_Z.iter().enumerate() {
+            let w = (zs - AMB_Z[0]) / (AMB_Z[1] - AMB_Z[0]);
+            for k in 0..2 {
+                s.radial_m[p][k] = self.x[k] + (self.x[2 + k] - self.x[k]) * w;
+            }
+        }
+        s.axial_m = self.x[4];
+        s.speed_rad_s = self.speed;
+        s
+    }
+
+    /// One loop period with the command held (zero-order hold), 20 substeps.
+    fn advance(&mut self, current_a: &[f64; MAX_AXES]) {
+        let h = 1.0 / FS / 20.0;
+        for _ in 0..20 {
+            for i in 0..MAX_AXES {
+                let pen = self.x[i].abs() - STOP_M[i];
+                let stop = if pen > 0.0 {
+                    -self.x[i].signum() * (1.0e8 * pen) - 2.0e3 * self.v[i]
+                } else {
+                    0.0
+                };
+                let f =
+                    KI_N_A * current_a[i] + KS_N_M[i] * self.x[i] + MASS_KG[i] * G_AXIS[i] + stop;
+                self.v[i] += h * f / MASS_KG[i];
+                self.x[i] += h * self.v[i];
+            }
+        }
+    }
+}
+
+struct Run {
+    c: Controller,
+    rig: StandIn,
+    events: Vec<Event>,
+    saturated: u32,
+}
+
+impl Run {
+    fn new(cfg: &ControllerConfig) -> Run {
+        let mut run = Run {
+            c: Controller::new(cfg).unwrap(),
+            rig: StandIn::resting(),
+            events: Vec::new(),
+            saturated: 0,
+        };
+        run.cycles(10);
+        run
+    }
+
+    fn cycles(&mut self, n: usize) -> &amb_controller::Command {
+        for _ in 0..n {
+            let s = self.rig.sample();
+            let out = self.c.step(&s);
+            self.events.extend(out.events.events.iter().copied());
+            self.saturated += out.saturated.count();
+            let i = out.current_a;
+            self.rig.advance(&i);
+        }
+        self.c.last_command()
+    }
+
+    fn until(&mut self, state: State, max: usize) -> usize {
+        for k in 1..=max {
+            if self.cycles(1).state == state {
+                return k;
+            }
+        }
+        panic!(
+            "{state:?} not reached (in {:?}): {:?}",
+            self.c.state(),
+            self.events
+        );
+    }
+}
+
+#[test]
+fn closed_loop_lift_off_levitates_without_saturating_and_drops_per_pattern() {
+    let mut cfg = fixture();
+    cfg.scenario = None;
+    let mut run = Run::new(&cfg);
+    assert_eq!(run.c.last_command().enable_mask, AxisMask::NONE);
+    run.c.command(Cmd::Arm).unwrap();
+    run.c.command(Cmd::Levitate).unwrap();
+    // 0.064 mm at 1 mm/s: 640 cycles of ramp on the radial axes, then the rotor (which
+    // left its stop late, at about 1.1 A) settles to within 30 µm of the centre.
+    let k = run.until(State::Levitated, 10_000);
+    println!("lift-off: {k} cycles");
+    assert!((641..=740).contains(&k), "lift-off took {k} cycles");
+    assert!(
+        !run.events
+            .iter()
+            .any(|e| matches!(e, Event::LiftOffSaturation { .. })),
+        "{:?}",
+        run.events
+    );
+    assert_eq!(run.saturated, 0);
+    // Settled at the centre: the integrators carry gravity (0.49 A per radial axis).
+    let out = run.cycles(3000).clone();
+    for i in 0..MAX_AXES {
+        assert!(
+            out.position_m[i].abs() < 1.0e-6,
+            "axis {i} at {} m",
+            out.position_m[i]
+        );
+        assert!(out.current_a[i].abs() < 3.0);
+    }
+    let i_gravity = 14.5 * 6.9367 / KI_N_A;
+    assert!(
+        (out.current_a[0] - i_gravity).abs() < 0.01,
+        "{} A",
+        out.current_a[0]
+    );
+    assert!(out.alarms.is_empty());
+    // Spin, then drop the x axis of the generator-end AMB only.
+    run.c
+        .command(Cmd::Spin {
+            speed_rad_s: 3000.0,
+        })
+        .unwrap();
+    run.rig.speed = 3000.0;
+    run.cycles(10);
+    run.c
+        .command(Cmd::Drop {
+            pattern: DropPattern::OneAxisOneAmb {
+                amb: 1,
+                axis: BearingAxis::X,
+            },
+        })
+        .unwrap();
+    let out = run.cycles(2000).clone();
+    assert_eq!(out.state, State::Dropped);
+    assert_eq!(out.enable_mask, AxisMask(0b11011));
+    assert_eq!(out.current_a[2], 0.0);
+    // The dropped axis lies on its stop; the others still hold the centre.
+    assert!(
+        (out.position_m[2] + STOP_M[2]).abs() < 5.0e-6,
+        "{}",
+        out.position_m[2]
+    );
+    for i in [0, 1, 3, 4] {
+        assert!(
+            out.position_m[i].abs() < 2.0e-6,
+            "axis {i} at {}",
+            out.position_m[i]
+        );
+    }
+    // Still carrying gravity (the axial axis has none to carry).
+    for i in [0, 1, 3] {
+        assert!(out.current_a[i] > 0.3, "axis {i}: {} A", out.current_a[i]);
+    }
+    assert!(out.drive_enabled, "drive held during the 1.0 s delay");
+    // 1.0 s after the drop: drive off, brake at I_p Ω / 10 s.
+    // 10 000 commands in Dropped (1.0 s), the 10 001st after the drop is CoastDown.
+    let k = run.until(State::CoastDown, 10_000);
+    assert_eq!(2000 + k, 10_001);
+    let out = run.c.last_command().clone();
+    assert!(!out.drive_enabled && out.brake_engaged);
+    assert!((out.brake_torque_n_m - 0.039 * 3000.0 / 10.0).abs() < 1e-12);
+    run.rig.speed = 0.5;
+    run.cycles(1);
+    assert_eq!(run.c.state(), State::Landed);
+    assert_eq!(run.c.last_command().current_a, [0.0; MAX_AXES]);
+}
+
+#[test]
+fn too_fast_a_lift_off_saturates_and_says_so() {
+    let mut cfg = fixture();
+    cfg.scenario = None;
+    // With the derivative acting on the setpoint too (c = 1) the ramp itself costs
+    // K_d · rate: 27 A·s/m × 0.5 m/s = 13.5 A, far beyond the 3 A limit (at the
+    // fixture's 1 mm/s it is 0.027 A).
+    cfg.supervisor.lift_off_rate_m_s = 0.5;
+    for amb in cfg.ambs.iter_mut() {
+        amb.x.setpoint_weight_d = 1.0;
+        amb.y.setpoint_weight_d = 1.0;
+    }
+    let mut run = Run::new(&cfg);
+    run.c.command(Cmd::Arm).unwrap();
+    run.c.command(Cmd::Levitate).unwrap();
+    run.cycles(50);
+    let axes: Vec<usize> = run
+        .events
+        .iter()
+        .filter_map(|e| match e {
+            Event::LiftOffSaturation { axis } => Some(*axis),
+            _ => None,
+        })
+        .collect();
+    assert!(axes.contains(&0) && axes.contains(&3), "{axes:?}");
+    // Reported once per axis.
+    let mut unique = axes.clone();
+    unique.dedup();
+    assert_eq!(unique.len(), axes.len());
+}
+
+#[test]
+fn scenario_speed_trigger_and_sensor_fault_drop_all_axes() {
+    let cfg = fixture(); // drop_at speed 3141.6 rad/s, all axes
+    let mut run = Run::new(&cfg);
+    run.c.command(Cmd::Arm).unwrap();
+    run.c.command(Cmd::Levitate).unwrap();
+    run.until(State::Levitated, 10_000);
+    run.c
+        .command(Cmd::Spin {
+            speed_rad_s: 3141.6,
+        })
+        .unwrap();
+    run.rig.speed = 3141.0;
+    assert_eq!(run.cycles(5).state, State::Spinning);
+    run.rig.speed = 3141.6;
+    let out = run.cycles(1).clone();
+    assert_eq!(out.state, State::Dropped);
+    assert_eq!(out.enable_mask, AxisMask::NONE);
+    assert_eq!(out.current_a, [0.0; MAX_AXES]);
+    assert!(out.events.events.contains(&Event::DropTriggered {
+        pattern: DropPattern::AllAxes,
+        cause: DropCause::ScenarioSpeed
+    }));
+
+    // A sensor channel flagged bad while levitated.
+    let mut cfg = fixture();
+    cfg.scenario = None;
+    let mut c = Controller::new(&cfg).unwrap();
+    let mut rig = StandIn::resting();
+    for _ in 0..5 {
+        let s = rig.sample();
+        c.step(&s);
+    }
+    c.command(Cmd::Arm).unwrap();
+    c.command(Cmd::Levitate).unwrap();
+    let mut s = rig.sample();
+    s.radial_valid[1][0] = false;
+    let out = c.step(&s);
+    assert!(out.alarms.contains(AlarmFlags::SENSOR_FAULT));
+    assert_eq!(out.state, State::Dropped);
+    assert_eq!(out.enable_mask, AxisMask::NONE);
+
+    // The watchdog: a frame counter that stops for 4 periods.
+    let mut c = Controller::new(&cfg).unwrap();
+    let s = SensorSample::new(7, 0.0);
+    for _ in 0..4 {
+        assert!(c.step(&s).alarms.is_empty());
+    }
+    let out = c.step(&s);
+    assert!(
+        out.alarms.contains(AlarmFlags::WATCHDOG),
+        "{:?}",
+        out.alarms
+    );
+    assert!(out
+        .events
+        .events
+        .contains(&Event::SamplesMissed { count: 1 }));
+}
