@@ -68,6 +68,27 @@ enum Cmd {
         #[arg(long, default_value_t = 20)]
         max: usize,
     },
+    /// Severity of a recorded or simulated drop from its MCAP file: peak loads against
+    /// C0, L10/L10h and lifetime utilisation, D_val, displacement, motion phases, whirl,
+    /// synchronisation (docs/analyze-json.md).
+    Analyze {
+        /// Drop file (`amb sim` output or a recorder file).
+        file: PathBuf,
+        /// A reference drop: L10h ratios against it (001_… Fig. 12).
+        #[arg(long)]
+        reference: Option<PathBuf>,
+        /// Machine-readable output.
+        #[arg(long)]
+        json: bool,
+        /// Allowed peak load as a multiple of C0 (001_… section 5.4: 1.1–1.6 for
+        /// contacts of about 2 ms; 1.0 keeps below the static rating, the paper's goal).
+        #[arg(long, default_value_t = crate::severity::DEFAULT_DYNAMIC_FACTOR)]
+        dynamic_factor: f64,
+        /// A unit counts as synchronised when its surface speed is within this fraction
+        /// of the rotor's.
+        #[arg(long, default_value_t = 0.05)]
+        sync_tolerance: f64,
+    },
     /// Real-time factor of the reference drops (expander 10 s from 30 000 rpm, 9 t
     /// motor 19 s braked from 6420 rpm, flywheel rig 10 s from 20 000 rpm), one core,
     /// plant only (no file output).
@@ -120,6 +141,19 @@ pub fn main() -> ExitCode {
             json,
             max,
         } => cmd_modes(&rig, speed, free_free, json, max),
+        Cmd::Analyze {
+            file,
+            reference,
+            json,
+            dynamic_factor,
+            sync_tolerance,
+        } => crate::cmd_analyze::cmd_analyze(
+            &file,
+            reference.as_deref(),
+            json,
+            dynamic_factor,
+            sync_tolerance,
+        ),
         Cmd::Bench { rigs, quick } => cmd_bench(&rigs, quick),
     };
     match r {
@@ -317,11 +351,17 @@ fn cmd_modes(
 
 fn cmd_bench(rigs: &Path, quick: bool) -> Result<(), String> {
     // (rig file, drop speed rpm, duration s, start X,Y,VX,VY)
-    let mut cases: Vec<(&str, f64, f64, [f64; 4])> = vec![("expander.toml", 30_000.0, 10.0, [0.0; 4])];
+    let mut cases: Vec<(&str, f64, f64, [f64; 4])> =
+        vec![("expander.toml", 30_000.0, 10.0, [0.0; 4])];
     if !quick {
         cases.push(("motor-9t.toml", 6420.0, 19.0, [0.0; 4]));
         // 000_… section 7: 50 % of the air gap, v0 = 0.01 m/s in backward-whirl direction.
-        cases.push(("flywheel-rig.toml", 20_000.0, 10.0, [0.21e-3, 0.0, 0.0, -0.01]));
+        cases.push((
+            "flywheel-rig.toml",
+            20_000.0,
+            10.0,
+            [0.21e-3, 0.0, 0.0, -0.01],
+        ));
     }
     println!(
         "{:<16} {:>10} {:>10} {:>10} {:>8} {:>10}",

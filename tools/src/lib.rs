@@ -8,5 +8,7 @@
 //! - [`cli`]: command-line front end of `amb`.
 
 pub mod cli;
+pub mod cmd_analyze;
 pub mod drop_sim;
 pub mod mcap_log;
+pub mod severity;
