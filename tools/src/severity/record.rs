@@ -83,6 +83,21 @@ impl ContactView<'_> {
 }
 
 impl BearingSeries {
+    /// A series with no samples yet for the bearing `info` describes.
+    pub fn empty(info: &BearingInfo) -> BearingSeries {
+        BearingSeries {
+            info: info.clone(),
+            t_s: vec![],
+            x_m: vec![],
+            y_m: vec![],
+            penetration_m: vec![],
+            normal_force_n: vec![],
+            tangential_force_n: vec![],
+            race_speed_rad_s: vec![],
+            units: vec![UnitSeries::default(); info.units],
+        }
+    }
+
     /// The load-carrying contacts: the units of a planetary bearing, otherwise the
     /// bearing channel itself (a single contact).
     pub fn contacts(&self) -> Vec<ContactView<'_>> {
@@ -388,20 +403,7 @@ impl DropRecord {
             }
         }
         let mut rotor = RotorSeries::default();
-        let mut bearings: Vec<BearingSeries> = infos
-            .iter()
-            .map(|info| BearingSeries {
-                info: info.clone(),
-                t_s: vec![],
-                x_m: vec![],
-                y_m: vec![],
-                penetration_m: vec![],
-                normal_force_n: vec![],
-                tangential_force_n: vec![],
-                race_speed_rad_s: vec![],
-                units: vec![UnitSeries::default(); info.units],
-            })
-            .collect();
+        let mut bearings: Vec<BearingSeries> = infos.iter().map(BearingSeries::empty).collect();
         let stream = mcap::MessageStream::new_with_options(
             bytes,
             mcap::read::Options::ValidateChunkCrcs.into(),
@@ -503,20 +505,7 @@ impl DropRecord {
         outputs: &[PlantOutput],
     ) -> DropRecord {
         let mut rotor = RotorSeries::default();
-        let mut bearings: Vec<BearingSeries> = infos
-            .iter()
-            .map(|info| BearingSeries {
-                info: info.clone(),
-                t_s: vec![],
-                x_m: vec![],
-                y_m: vec![],
-                penetration_m: vec![],
-                normal_force_n: vec![],
-                tangential_force_n: vec![],
-                race_speed_rad_s: vec![],
-                units: vec![UnitSeries::default(); info.units],
-            })
-            .collect();
+        let mut bearings: Vec<BearingSeries> = infos.iter().map(BearingSeries::empty).collect();
         for o in outputs {
             rotor.t_s.push(o.time_s);
             rotor.speed_rad_s.push(o.speed_rad_s);
