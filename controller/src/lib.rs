@@ -1,5 +1,5 @@
-//! amb-controller: the AMB control loop and its supervisor, without I/O, clocks or
-//! allocation after construction.
+//! amb-controller: the AMB control loop and its supervisor. The control core has no
+//! I/O, clocks or allocation after construction; [`runtime`] runs it at a fixed rate.
 //!
 //! | module | idea |
 //! |---|---|
@@ -12,6 +12,7 @@
 //! | [`watchdog`] | missed and late sensor samples |
 //! | [`config`] | the `[controller]` section of a rig file and its validation |
 //! | [`controller`] | `Controller::step`: sample in, command out |
+//! | [`runtime`] | the fixed-rate loop around it: absolute-deadline timer or lockstep clock, SCHED_FIFO/affinity/mlockall set-up, wake-lateness histograms (the only module that touches the OS) |
 //!
 //! The controller never sees the plant's types: it talks to a rig (real or
 //! co-simulated) only through [`SensorSample`] and [`Command`].
@@ -22,6 +23,7 @@ pub mod controller;
 pub mod filters;
 pub mod layout;
 pub mod pid;
+pub mod runtime;
 pub mod supervisor;
 pub mod transform;
 pub mod watchdog;
