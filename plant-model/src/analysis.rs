@@ -3,7 +3,8 @@
 //! It analyses the same reduced model the time simulation integrates (retained modes,
 //! modal damping, gyroscopics at the given speed) plus linear supports, so what
 //! `amb modes` prints is what `amb sim` runs. Supports are either none (free-free), or
-//! the passive stiffnesses, pedestals and the backup bearings linearised at their share
+//! the passive stiffnesses (PM-bias AMBs: 4 k i0²/g0³ from their actuator model, or the
+//! configured linear value), pedestals and the backup bearings linearised at their share
 //! of the rotor weight (the rotor resting in its backup bearings, as in the undamped
 //! critical speed map of 003_… Fig. 3).
 
@@ -144,14 +145,16 @@ pub fn modes(
         }
     };
     if use_supports {
-        for a in &cfg.ambs {
-            if a.passive_negative_stiffness_n_m != 0.0 {
-                add_spring(
-                    &mut kk,
-                    &md.translation_row(a.node),
-                    -a.passive_negative_stiffness_n_m,
-                    None,
-                );
+        // AMBs switched off: a PM-bias actuator's passive stiffness 4 k i0²/g0³ (the
+        // same along both axes, so isotropic), an EM-bias one nothing; without an
+        // actuator model the configured linear negative stiffness.
+        for (j, a) in cfg.ambs.iter().enumerate() {
+            let ks = match plant.actuator(j) {
+                Some(act) => act.passive_stiffness_n_m(),
+                None => a.passive_negative_stiffness_n_m,
+            };
+            if ks != 0.0 {
+                add_spring(&mut kk, &md.translation_row(a.node), -ks, None);
             }
         }
         for p in &cfg.passive_stiffness {

@@ -34,6 +34,9 @@ pub struct RigConfig {
     pub backup_bearings: Vec<BackupBearingConfig>,
     #[serde(default)]
     pub sensors: Vec<SensorConfig>,
+    /// The rotor speed as the controller measures it (ideal when absent).
+    #[serde(default)]
+    pub speed_sensor: Option<SpeedSensorConfig>,
     #[serde(default)]
     pub unbalance: Vec<UnbalanceConfig>,
     #[serde(default)]
@@ -56,6 +59,10 @@ pub struct RigInfo {
     pub gravity_m_s2: f64,
     /// Top (trip) speed, the default drop speed of `amb sim`.
     pub top_speed_rpm: f64,
+    /// Seed of the sensor-noise generators (`Plant::set_seed` overrides it). The noise
+    /// only enters the sensor readings, never the dynamics.
+    #[serde(default)]
+    pub seed: u64,
 }
 
 fn default_gravity() -> f64 {
@@ -156,9 +163,12 @@ pub struct PointMassConfig {
     pub mass_kg: f64,
 }
 
-/// A radial AMB. Its actuator model arrives with the controller; the plant needs its
-/// plane, its air gap (backup clearances must be smaller) and, for PM-bias bearings,
-/// the passive negative stiffness that remains after a drop.
+/// A radial AMB: its plane, its air gap (backup clearances must be smaller), the
+/// rotation of its two axes and, optionally, its actuator (`[ambs.actuator]`). Without
+/// an actuator the AMB force is only the external `PlantInput::amb_force_n` and a
+/// PM-bias bearing's passive negative stiffness is the linear
+/// `passive_negative_stiffness_n_m`; with one, the force comes from the magnetic model
+/// (see [`crate::actuator`]) and the linear port is not applied.
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct AmbConfig {
@@ -166,11 +176,68 @@ pub struct AmbConfig {
     pub node: usize,
     pub air_gap_m: f64,
     /// Negative stiffness (a positive number here) that stays when the coils are off.
+    /// With a `pm-bias` actuator it must agree with 4 k i0²/g0³ within 1 % (or, with
+    /// `force_constant_n_m2_a2` left out, it defines k).
     #[serde(default)]
     pub passive_negative_stiffness_n_m: f64,
     /// Rotation of the actuator axes from the plant x axis (45° on the expander and 9 t motor).
     #[serde(default)]
     pub axis_angle_deg: f64,
+    #[serde(default)]
+    pub actuator: Option<ActuatorConfig>,
+}
+
+/// Where the bias flux of an AMB comes from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum ActuatorKind {
+    /// Electromagnet bias: the amplifier drives i0 ± i through the two coils of an axis;
+    /// with the amplifier disabled both coil currents decay and the force vanishes.
+    EmBias,
+    /// Permanent-magnet bias: i0 is the current equivalent of the PM flux and stays; the
+    /// amplifier drives only the control current i. Disabled, the force is the passive one
+    /// (negative stiffness 4 k i0²/g0³ at the centre).
+    PmBias,
+}
+
+/// `[ambs.actuator]`: two differential axes at the AMB's `axis_angle_deg`, each
+/// F = k[(i0 + i)²/(g0 − x)² − (i0 − i)²/(g0 + x)²] with each magnet's force capped at
+/// `max_magnet_force_n` (flux saturation), and a first-order, current- and
+/// slew-limited amplifier per axis.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ActuatorConfig {
+    pub kind: ActuatorKind,
+    /// k of one magnet's force k a²/g² (a its ampere-turns over the turns, g its gap),
+    /// N m²/A². May be left out for `pm-bias`: then k = ks g0³/(4 i0²) from
+    /// `passive_negative_stiffness_n_m`.
+    #[serde(default)]
+    pub force_constant_n_m2_a2: Option<f64>,
+    /// Bias current i0, A (PM bias: the current equivalent of the magnets' flux).
+    pub bias_current_a: f64,
+    /// Flux-saturation cap on the force of each magnet, N: since F ∝ B², capping the
+    /// force at B_sat² A cos α/(2 μ0) is capping the gap flux density at B_sat.
+    pub max_magnet_force_n: f64,
+    /// Largest |control current| the amplifier delivers, A (EM bias: each coil carries
+    /// i0 ± i, never below zero).
+    pub max_control_current_a: f64,
+    /// Closed-loop current bandwidth of the amplifier (first order), Hz.
+    pub bandwidth_hz: f64,
+    /// Inductance of one coil, H: with `max_voltage_v` it limits |di/dt| to V/L.
+    pub inductance_h: f64,
+    /// Amplifier supply (DC-link) voltage, V.
+    pub max_voltage_v: f64,
+}
+
+impl ActuatorConfig {
+    /// The force constant k: given, or (PM bias) derived from the passive negative
+    /// stiffness, k = ks g0³ / (4 i0²).
+    pub fn force_constant(&self, amb: &AmbConfig) -> f64 {
+        self.force_constant_n_m2_a2.unwrap_or_else(|| {
+            amb.passive_negative_stiffness_n_m * amb.air_gap_m.powi(3)
+                / (4.0 * self.bias_current_a * self.bias_current_a)
+        })
+    }
 }
 
 /// A linear radial stiffness to ground at a node; negative for PM motors.
@@ -183,7 +250,9 @@ pub struct PassiveStiffnessConfig {
     pub stiffness_n_m: f64,
 }
 
-/// A position sensor plane.
+/// A position sensor plane (two axes). The reading the controller sees is
+/// `quantize(gain · x + noise)` in the sensor's own axes, delayed by `delay_samples`
+/// interface samples; `PlantOutput::sensors` keeps the ideal displacement as truth.
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct SensorConfig {
@@ -192,7 +261,39 @@ pub struct SensorConfig {
     /// Rotation of the sensor axes from the plant x axis.
     #[serde(default)]
     pub axis_angle_deg: f64,
+    /// Unitless gain (calibration error) of the reading in m per m; default 1.
+    #[serde(default = "one_f64")]
+    pub gain: f64,
+    /// Standard deviation of the white Gaussian noise added to the reading, m.
+    #[serde(default)]
+    pub noise_rms_m: f64,
+    /// Quantisation step (LSB) of the reading, m; 0 for none.
+    #[serde(default)]
+    pub quantization_m: f64,
+    /// Pure delay in interface samples (`Plant::step` calls).
+    #[serde(default)]
+    pub delay_samples: usize,
 }
+
+fn one_f64() -> f64 {
+    1.0
+}
+
+/// `[speed_sensor]`: the measured rotor speed, `quantize(Ω + noise)` delayed by
+/// `delay_samples`.
+#[derive(Debug, Clone, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SpeedSensorConfig {
+    #[serde(default)]
+    pub noise_rms_rad_s: f64,
+    #[serde(default)]
+    pub quantization_rad_s: f64,
+    #[serde(default)]
+    pub delay_samples: usize,
+}
+
+/// Longest sensor delay accepted, samples.
+pub const MAX_DELAY_SAMPLES: usize = 1000;
 
 /// One unbalance: mass times radius at a node, with its angular position.
 #[derive(Debug, Clone, Deserialize)]
@@ -730,6 +831,9 @@ impl RigConfig {
             );
             v.finite(&format!("{k}.axis_angle_deg"), a.axis_angle_deg);
             min_gap = min_gap.min(a.air_gap_m);
+            if let Some(act) = &a.actuator {
+                validate_actuator(&mut v, &format!("{k}.actuator"), a, act);
+            }
         }
         for (i, p) in self.passive_stiffness.iter().enumerate() {
             let k = format!("passive_stiffness[{i}]");
@@ -740,6 +844,36 @@ impl RigConfig {
             let k = format!("sensors[{i}]");
             node_ok(&mut v, &format!("{k}.node"), s.node);
             v.finite(&format!("{k}.axis_angle_deg"), s.axis_angle_deg);
+            if !(s.gain.is_finite() && s.gain != 0.0) {
+                v.fail(
+                    &format!("{k}.gain"),
+                    &format!("{} must be a finite, non-zero number", s.gain),
+                );
+            }
+            v.non_negative(&format!("{k}.noise_rms_m"), s.noise_rms_m);
+            v.non_negative(&format!("{k}.quantization_m"), s.quantization_m);
+            if s.delay_samples > MAX_DELAY_SAMPLES {
+                v.fail(
+                    &format!("{k}.delay_samples"),
+                    &format!(
+                        "{} is more than {MAX_DELAY_SAMPLES} samples",
+                        s.delay_samples
+                    ),
+                );
+            }
+        }
+        if let Some(s) = &self.speed_sensor {
+            v.non_negative("speed_sensor.noise_rms_rad_s", s.noise_rms_rad_s);
+            v.non_negative("speed_sensor.quantization_rad_s", s.quantization_rad_s);
+            if s.delay_samples > MAX_DELAY_SAMPLES {
+                v.fail(
+                    "speed_sensor.delay_samples",
+                    &format!(
+                        "{} is more than {MAX_DELAY_SAMPLES} samples",
+                        s.delay_samples
+                    ),
+                );
+            }
         }
         for (i, u) in self.unbalance.iter().enumerate() {
             let k = format!("unbalance[{i}]");
@@ -1026,6 +1160,78 @@ impl RigConfig {
         v.range("integrator.atol_m", it.atol_m, 1e-15, 1e-5);
         v.range("integrator.max_step_s", it.max_step_s, 1e-8, 1e-2);
         v.finish()
+    }
+}
+
+/// Physical ranges of `[ambs.actuator]` and its consistency with the AMB's passive
+/// negative stiffness.
+fn validate_actuator(v: &mut Validator, k: &str, a: &AmbConfig, act: &ActuatorConfig) {
+    v.positive(&format!("{k}.bias_current_a"), act.bias_current_a);
+    v.positive(&format!("{k}.max_magnet_force_n"), act.max_magnet_force_n);
+    v.positive(
+        &format!("{k}.max_control_current_a"),
+        act.max_control_current_a,
+    );
+    v.positive(&format!("{k}.bandwidth_hz"), act.bandwidth_hz);
+    v.positive(&format!("{k}.inductance_h"), act.inductance_h);
+    v.positive(&format!("{k}.max_voltage_v"), act.max_voltage_v);
+    if let Some(kf) = act.force_constant_n_m2_a2 {
+        v.positive(&format!("{k}.force_constant_n_m2_a2"), kf);
+    }
+    let ks_cfg = a.passive_negative_stiffness_n_m;
+    match act.kind {
+        ActuatorKind::EmBias => {
+            if act.force_constant_n_m2_a2.is_none() {
+                v.fail(
+                    &format!("{k}.force_constant_n_m2_a2"),
+                    "an em-bias actuator needs its force constant k (N m²/A²)",
+                );
+            }
+            if ks_cfg != 0.0 {
+                v.fail(
+                    &format!("{k}.kind"),
+                    &format!(
+                        "em-bias: the force vanishes with the amplifier off, so passive_negative_stiffness_n_m \
+                         must be 0 (it is {ks_cfg:e}); use kind = \"pm-bias\" or [[passive_stiffness]]"
+                    ),
+                );
+            }
+        }
+        ActuatorKind::PmBias => match act.force_constant_n_m2_a2 {
+            None if ks_cfg <= 0.0 => v.fail(
+                &format!("{k}.force_constant_n_m2_a2"),
+                "a pm-bias actuator needs force_constant_n_m2_a2 or the AMB's passive_negative_stiffness_n_m \
+                 (k = ks g0³ / 4 i0²)",
+            ),
+            Some(kf) if ks_cfg > 0.0 && act.bias_current_a > 0.0 && a.air_gap_m > 0.0 => {
+                let ks = 4.0 * kf * act.bias_current_a.powi(2) / a.air_gap_m.powi(3);
+                let err = (ks - ks_cfg) / ks_cfg;
+                if err.is_nan() || err.abs() > 0.01 {
+                    v.fail(
+                        &format!("{k}.force_constant_n_m2_a2"),
+                        &format!(
+                            "4 k i0²/g0³ = {ks:.4e} N/m is {:+.2} % from passive_negative_stiffness_n_m = {ks_cfg:.4e} N/m \
+                             (at most 1 %): make them agree or leave one out",
+                            100.0 * err
+                        ),
+                    );
+                }
+            }
+            _ => {}
+        },
+    }
+    // The bias alone must not saturate a magnet.
+    if act.bias_current_a > 0.0 && a.air_gap_m > 0.0 {
+        let f0 = act.force_constant(a) * (act.bias_current_a / a.air_gap_m).powi(2);
+        if f0.is_finite() && act.max_magnet_force_n <= f0 {
+            v.fail(
+                &format!("{k}.max_magnet_force_n"),
+                &format!(
+                    "{:.4e} N is not above the bias force k i0²/g0² = {f0:.4e} N: the magnets would be saturated at the centre",
+                    act.max_magnet_force_n
+                ),
+            );
+        }
     }
 }
 

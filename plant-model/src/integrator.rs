@@ -12,6 +12,13 @@ pub trait System {
     fn rhs(&mut self, t: f64, y: &[f64], dy: &mut [f64]);
     /// Error weight of state i: atol_i (the scale below which errors do not matter).
     fn atol(&self, i: usize) -> f64;
+    /// The count the RMS error norm divides by (default: all states). A system with
+    /// states that are often quiescent (coil currents of switched-off amplifiers) may
+    /// count only the others, so that adding them leaves the step sequence unchanged
+    /// while they are at rest; their errors still enter the sum.
+    fn norm_dim(&self) -> usize {
+        self.dim()
+    }
 }
 
 const C2: f64 = 1.0 / 5.0;
@@ -87,7 +94,7 @@ impl Dopri5 {
             rtol,
             max_step,
             min_step: 1e-12,
-            h: max_step.min(1e-6),
+            h: max_step.min(1e-6), // as in `restart`
             fsal_valid: false,
             stats: Stats {
                 min_step_s: f64::INFINITY,
@@ -98,6 +105,13 @@ impl Dopri5 {
 
     /// The right-hand side changed discontinuously (new inputs): recompute k1.
     pub fn invalidate(&mut self) {
+        self.fsal_valid = false;
+    }
+
+    /// Forget the step history (a new run): the next step starts from the initial
+    /// proposal, as after `new`, so a rerun repeats a fresh integrator bit for bit.
+    pub fn restart(&mut self) {
+        self.h = self.max_step.min(1e-6);
         self.fsal_valid = false;
     }
 
@@ -164,7 +178,7 @@ impl Dopri5 {
                 let sc = sys.atol(i) + self.rtol * y[i].abs().max(ynew[i].abs());
                 err2 += (e / sc) * (e / sc);
             }
-            let err = (err2 / n as f64).sqrt();
+            let err = (err2 / sys.norm_dim().max(1) as f64).sqrt();
             if err.is_finite() && err <= 1.0 {
                 *t += h;
                 y.copy_from_slice(ynew);

@@ -2,7 +2,8 @@
 //!
 //! The co-simulated AMB rig: a flexible rotor (Timoshenko FE reduced to its modes),
 //! backup bearings with Hertzian/Hunt–Crossley contact and friction, pedestals,
-//! passive magnetic stiffness, unbalance, drive and brake. It stands in for the
+//! passive magnetic stiffness, AMB actuators with their amplifiers, position and speed
+//! sensors as a controller sees them, unbalance, drive and brake. It stands in for the
 //! hardware when there is none; the controller never depends on this crate.
 //!
 //! Module map (one idea each):
@@ -11,10 +12,14 @@
 //! - [`modal`]: free-free modal reduction;
 //! - [`contact`]: static force–deflection chain, Hunt–Crossley damping, friction law;
 //! - [`bearing`]: a backup bearing at run time (contact geometry, race drag);
+//! - [`actuator`]: AMB force law (bias, differential driving, saturation), ki/ks, coil
+//!   and amplifier dynamics;
+//! - [`sensor`]: sensor readings with gain, seeded noise, quantisation and delay;
 //! - [`integrator`]: the adaptive Dormand–Prince 5(4) integrator;
 //! - [`plant`]: the plant as a system with inputs, state and outputs;
 //! - [`analysis`]: linearised natural frequencies and whirl directions (`amb modes`).
 
+pub mod actuator;
 pub mod analysis;
 pub mod bearing;
 pub mod config;
@@ -24,6 +29,8 @@ pub mod integrator;
 pub mod modal;
 pub mod plant;
 pub mod rotor;
+pub mod sensor;
 
+pub use actuator::{AmbActuator, Linearisation};
 pub use config::{ConfigError, RigConfig};
-pub use plant::{InitialCondition, Plant, PlantInput, PlantOutput};
+pub use plant::{AmbAxisOutput, InitialCondition, Plant, PlantInput, PlantOutput};

@@ -1,27 +1,66 @@
 //! The co-simulated plant as a system with explicit inputs and outputs.
 //!
 //! `Plant::step(dt, &input)` advances the rig by one interface period and returns the
-//! outputs: sensor-plane displacements, speed and the truth channels (contact forces,
-//! race speeds, displacements at the bearing planes). Between calls the state only
-//! changes through `step`, so a controller on the other side of a bus sees exactly
-//! what an in-process caller sees. Nothing allocates after `Plant::new`.
+//! outputs: the sensor readings as a controller sees them (gain, noise, quantisation,
+//! delay), the measured speed and coil currents, and the truth channels (ideal
+//! sensor-plane displacements, contact forces, race speeds, displacements at the
+//! bearing and AMB planes, actuator forces). Between calls the state only changes
+//! through `step`, so a controller on the other side of a bus sees exactly what an
+//! in-process caller sees. Nothing allocates after `Plant::new`.
+//!
+//! State layout: the m modal displacements of the x plane, then of the y plane, their
+//! m + m velocities; rotor angle θ and speed Ω; one spin speed per race or roller; 4 per pedestal
+//! (x, y, ẋ, ẏ); the drive controller's integrator; then per AMB with an actuator its
+//! coil currents, axis 0 before axis 1, 2 per axis (em-bias: + and − coil) or 1 per axis
+//! (pm-bias: control coil).
 
+use crate::actuator::AmbActuator;
 use crate::bearing::{BackupBearing, ContactResult};
 use crate::config::{Orientation, PedestalConfig, RigConfig};
 use crate::integrator::{Dopri5, Stats, StepError, System};
 use crate::modal::{ModalError, ModalRotor};
 use crate::rotor::{RotorFe, RotorProperties};
+use crate::sensor::{PositionSensor, SpeedSensor};
 use nalgebra::DVector;
 
 /// Inputs of one interface period, held constant over it (zero-order hold).
 #[derive(Debug, Clone, PartialEq)]
 pub struct PlantInput {
-    /// Force of each AMB on the rotor in the plant frame, N (zero after a drop).
+    /// External force of each AMB on the rotor in the plant frame, N, added to what its
+    /// actuator model produces (without `[ambs.actuator]` it is the whole AMB force).
     pub amb_force_n: Vec<[f64; 2]>,
+    /// Control-current command of each AMB's two axes, in the AMB's own axes
+    /// (`axis_angle_deg`), A: the i of i0 ± i. Used by AMBs with `[ambs.actuator]`.
+    pub amb_current_cmd_a: Vec<[f64; 2]>,
+    /// Amplifier enable of each AMB's two axes. A disabled axis's coil currents decay
+    /// to zero (em-bias: the force vanishes; pm-bias: the passive force remains).
+    pub amb_enabled: Vec<[bool; 2]>,
     /// Drive speed controller active.
     pub drive_enabled: bool,
     pub speed_setpoint_rad_s: f64,
     pub brake_engaged: bool,
+}
+
+impl PlantInput {
+    /// Enable or disable every amplifier axis.
+    pub fn set_all_amplifiers(&mut self, enabled: bool) {
+        self.amb_enabled.iter_mut().for_each(|e| *e = [enabled; 2]);
+    }
+}
+
+/// One actuator axis of an AMB after a step.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct AmbAxisOutput {
+    /// Measured control current, A: (i₊ − i₋)/2 for em-bias, the control coil's for pm-bias.
+    pub current_a: f64,
+    /// Measured coil currents, A: em-bias the + and − coil (i0 ± i); pm-bias [i, 0].
+    pub coil_current_a: [f64; 2],
+    /// Amplifier enabled (as commanded).
+    pub enabled: bool,
+    /// Truth: rotor displacement along the axis relative to the stator, m.
+    pub displacement_m: f64,
+    /// Truth: actuator force along the axis (without the external `amb_force_n`), N.
+    pub force_n: f64,
 }
 
 /// Truth channels of one backup bearing.
@@ -59,8 +98,16 @@ pub struct PlantOutput {
     pub bearings: Vec<BearingOutput>,
     /// Per bearing, its planetary units (empty for rolling bearings and bushings).
     pub units: Vec<Vec<UnitOutput>>,
-    /// Sensor readings in each sensor's own (possibly rotated) axes, m.
+    /// Truth: ideal displacement at each sensor plane in the sensor's own (possibly
+    /// rotated) axes, m.
     pub sensors: Vec<[f64; 2]>,
+    /// Sensor readings as the controller sees them: sensor axes, after gain, noise,
+    /// quantisation and delay (`[[sensors]]`), m.
+    pub sensor_readings: Vec<[f64; 2]>,
+    /// Measured speed (`[speed_sensor]`; the true speed without one), rad/s.
+    pub measured_speed_rad_s: f64,
+    /// Per AMB, its two actuator axes (all zero for an AMB without `[ambs.actuator]`).
+    pub amb_axes: Vec<[AmbAxisOutput; 2]>,
     /// Rotor displacement at each AMB plane, plant frame, m.
     pub amb_displacement_m: Vec<[f64; 2]>,
     pub drive_torque_n_m: f64,
@@ -123,6 +170,8 @@ pub struct Model {
     pedestals: Vec<Option<Pedestal>>,
     lin_ports: Vec<(Port, f64)>,
     amb_ports: Vec<Port>,
+    /// Per AMB, its actuator and the index of its first coil-current state.
+    actuators: Vec<Option<(AmbActuator, usize)>>,
     sensor_ports: Vec<(Port, f64)>,
     /// (port, mass·radius, (sin φ, cos φ)).
     unbalance: Vec<(Port, f64, (f64, f64))>,
@@ -133,6 +182,8 @@ pub struct Model {
     speed_ctrl: Option<(f64, f64, f64)>,
     drive_idx: usize,
     n: usize,
+    /// States before the coil currents (the count of the error norm).
+    n_mech: usize,
     atol: Vec<f64>,
     // Per-step inputs and discrete states.
     input: PlantInput,
@@ -141,6 +192,9 @@ pub struct Model {
     contacts: Vec<ContactResult>,
     modal_fx: Vec<f64>,
     modal_fy: Vec<f64>,
+    /// Per AMB, per axis: displacement along the axis and actuator force, last evaluation.
+    amb_axis_x: Vec<[f64; 2]>,
+    amb_axis_f: Vec<[f64; 2]>,
     last_drive_torque: f64,
     last_brake_torque: f64,
     scratch_dy: Vec<f64>,
@@ -207,10 +261,23 @@ impl Model {
         }
         let drive_idx = n;
         n += 1;
-        // Linear stiffness to ground: force = −k r. PM-bias AMBs contribute −k_neg.
+        let n_mech = n;
+        let actuators: Vec<Option<(AmbActuator, usize)>> = cfg
+            .ambs
+            .iter()
+            .map(|a| {
+                AmbActuator::from_config(a).map(|act| {
+                    let idx = n;
+                    n += 2 * act.states_per_axis();
+                    (act, idx)
+                })
+            })
+            .collect();
+        // Linear stiffness to ground: force = −k r. PM-bias AMBs without an actuator
+        // model contribute −k_neg; with one, the magnetic model carries it.
         let mut lin_ports = Vec::new();
-        for a in &cfg.ambs {
-            if a.passive_negative_stiffness_n_m != 0.0 {
+        for (a, act) in cfg.ambs.iter().zip(&actuators) {
+            if act.is_none() && a.passive_negative_stiffness_n_m != 0.0 {
                 lin_ports.push((port(a.node), -a.passive_negative_stiffness_n_m));
             }
         }
@@ -291,6 +358,14 @@ impl Model {
             atol[p.idx + 3] = a * 1e3;
         }
         atol[drive_idx] = 1e-6;
+        // Coil currents: the current error that makes the force error of a displacement
+        // error atol_m, ki δi = ks δx, i.e. δi = atol_m · i0/g0.
+        for (act, idx) in actuators.iter().flatten() {
+            for v in atol.iter_mut().skip(*idx).take(2 * act.states_per_axis()) {
+                *v = a * act.i0 / act.g0;
+            }
+        }
+        let na = cfg.ambs.len();
         Ok(Model {
             props: fe.props,
             m,
@@ -305,6 +380,7 @@ impl Model {
             pedestals,
             lin_ports,
             amb_ports,
+            actuators,
             sensor_ports,
             unbalance,
             gravity_modal_y,
@@ -314,9 +390,12 @@ impl Model {
             speed_ctrl,
             drive_idx,
             n,
+            n_mech,
             atol,
             input: PlantInput {
-                amb_force_n: vec![[0.0; 2]; cfg.ambs.len()],
+                amb_force_n: vec![[0.0; 2]; na],
+                amb_current_cmd_a: vec![[0.0; 2]; na],
+                amb_enabled: vec![[false; 2]; na],
                 drive_enabled: false,
                 speed_setpoint_rad_s: 0.0,
                 brake_engaged: false,
@@ -325,6 +404,8 @@ impl Model {
             contacts: vec![ContactResult::default(); nc],
             modal_fx: vec![0.0; m],
             modal_fy: vec![0.0; m],
+            amb_axis_x: vec![[0.0; 2]; na],
+            amb_axis_f: vec![[0.0; 2]; na],
             modal,
             last_drive_torque: 0.0,
             last_brake_torque: 0.0,
@@ -452,6 +533,18 @@ impl Model {
             let (u, v) = (p.dot(&y[..m]), p.dot(&y[m..2 * m]));
             e += 0.5 * k * (u * u + v * v);
         }
+        // Magnetic potential of the actuators at their present coil currents.
+        for (a, slot) in self.actuators.iter().enumerate() {
+            let Some((act, idx)) = slot else { continue };
+            let p = &self.amb_ports[a];
+            let xa = act.to_axes([p.dot(&y[..m]), p.dot(&y[m..2 * m])]);
+            let spa = act.states_per_axis();
+            for (ax, x) in xa.iter().enumerate() {
+                let s = idx + ax * spa;
+                let (ap, am) = act.magnet_currents(&y[s..s + spa]);
+                e += act.potential_j(*x, ap, am);
+            }
+        }
         e
     }
 }
@@ -463,6 +556,13 @@ impl System for Model {
 
     fn atol(&self, i: usize) -> f64 {
         self.atol[i]
+    }
+
+    /// The mechanical states only: the coil currents (last in the layout) add their
+    /// errors to the norm but not to its count, so a drop with the amplifiers off takes
+    /// exactly the steps it took before actuators were modelled.
+    fn norm_dim(&self) -> usize {
+        self.n_mech
     }
 
     fn rhs(&mut self, _t: f64, y: &[f64], dy: &mut [f64]) {
@@ -522,7 +622,34 @@ impl System for Model {
                 self.modal_fy[i] += p.row[i] * fy;
             }
         }
-        // AMB forces (inputs).
+        // AMB actuators: magnetic force from the coil currents; amplifier dynamics.
+        for (a, slot) in self.actuators.iter().enumerate() {
+            let Some((act, idx)) = slot else { continue };
+            let p = &self.amb_ports[a];
+            let xa = act.to_axes([p.dot(ex), p.dot(ey)]);
+            let spa = act.states_per_axis();
+            let mut fa = [0.0; 2];
+            for ax in 0..2 {
+                let s = idx + ax * spa;
+                let (ap, am) = act.magnet_currents(&y[s..s + spa]);
+                fa[ax] = act.axis_force_n(xa[ax], ap, am);
+                let target = act.coil_targets(
+                    self.input.amb_enabled[a][ax],
+                    self.input.amb_current_cmd_a[a][ax],
+                );
+                for j in 0..spa {
+                    dy[s + j] = act.coil_rate_a_s(target[j], y[s + j]);
+                }
+            }
+            self.amb_axis_x[a] = xa;
+            self.amb_axis_f[a] = fa;
+            let f = act.from_axes(fa);
+            for i in 0..m {
+                self.modal_fx[i] += p.row[i] * f[0];
+                self.modal_fy[i] += p.row[i] * f[1];
+            }
+        }
+        // External AMB forces (inputs).
         for (p, f) in self.amb_ports.iter().zip(&self.input.amb_force_n) {
             for i in 0..m {
                 self.modal_fx[i] += p.row[i] * f[0];
@@ -580,6 +707,9 @@ pub struct Plant {
     t: f64,
     integ: Dopri5,
     out: PlantOutput,
+    sensors: Vec<PositionSensor>,
+    speed_sensor: SpeedSensor,
+    seed: u64,
 }
 
 impl Plant {
@@ -602,15 +732,26 @@ impl Plant {
                 })
                 .collect(),
             sensors: vec![[0.0; 2]; model.sensor_ports.len()],
+            sensor_readings: vec![[0.0; 2]; model.sensor_ports.len()],
             amb_displacement_m: vec![[0.0; 2]; model.amb_ports.len()],
+            amb_axes: vec![[AmbAxisOutput::default(); 2]; model.amb_ports.len()],
             ..Default::default()
         };
+        let seed = cfg.rig.seed;
         let mut p = Plant {
             model,
             y: vec![0.0; n],
             t: 0.0,
             integ,
             out,
+            sensors: cfg
+                .sensors
+                .iter()
+                .enumerate()
+                .map(|(j, s)| PositionSensor::from_config(s, j, seed))
+                .collect(),
+            speed_sensor: SpeedSensor::from_config(cfg.speed_sensor.as_ref(), seed),
+            seed,
         };
         p.set_initial(InitialCondition {
             speed_rad_s: 0.0,
@@ -620,10 +761,14 @@ impl Plant {
         Ok(p)
     }
 
-    /// A zero input of the right shape (no AMB force, drive off, brake off).
+    /// A fully-off input of the right shape: no external AMB force, amplifiers disabled
+    /// with zero current commands, drive off, brake off.
     pub fn idle_input(&self) -> PlantInput {
+        let na = self.model.amb_ports.len();
         PlantInput {
-            amb_force_n: vec![[0.0; 2]; self.model.amb_ports.len()],
+            amb_force_n: vec![[0.0; 2]; na],
+            amb_current_cmd_a: vec![[0.0; 2]; na],
+            amb_enabled: vec![[false; 2]; na],
             drive_enabled: false,
             speed_setpoint_rad_s: 0.0,
             brake_engaged: false,
@@ -632,7 +777,9 @@ impl Plant {
 
     /// Reset time and state: rigid rotor at the given position/velocity relative to the
     /// backup-bearing centres (the same at every bearing plane), pedestals at static
-    /// equilibrium, races at rest.
+    /// equilibrium, races at rest, coil currents zero (amplifiers off; see
+    /// [`set_amb_currents`](Self::set_amb_currents)); the sensor noise restarts from
+    /// the seed and the delay lines are filled with the first reading.
     pub fn set_initial(&mut self, ic: InitialCondition) {
         let md = &self.model;
         let m = md.m;
@@ -654,13 +801,61 @@ impl Plant {
         self.model.el_states.iter_mut().for_each(|s| *s = 0.0);
         self.model.el_prev_x.iter_mut().for_each(|x| *x = 0.0);
         self.model.el_t_prev = 0.0;
-        self.integ.invalidate();
+        // A new run: the same step sequence as a fresh plant (bit-identical reruns).
+        self.integ.restart();
         self.integ.stats = Stats {
             min_step_s: f64::INFINITY,
             ..Default::default()
         };
         self.refresh_output();
+        self.reset_sensors();
         self.reset_peaks();
+    }
+
+    /// Set the coil currents of an AMB to the steady state of its enabled amplifier at
+    /// the control currents `control_current_a` (its own axes): em-bias i0 ± i, pm-bias
+    /// i, limited as the amplifier limits them. For starting a run levitated. Returns
+    /// false (and changes nothing) if the AMB has no actuator.
+    pub fn set_amb_currents(&mut self, amb: usize, control_current_a: [f64; 2]) -> bool {
+        let Some(Some((act, idx))) = self.model.actuators.get(amb) else {
+            return false;
+        };
+        let spa = act.states_per_axis();
+        for (ax, i) in control_current_a.iter().enumerate() {
+            let target = act.coil_targets(true, *i);
+            self.y[idx + ax * spa..idx + (ax + 1) * spa].copy_from_slice(&target[..spa]);
+        }
+        self.integ.invalidate();
+        self.refresh_output();
+        true
+    }
+
+    /// Seed of the sensor noise. Restarts every noise stream from `seed` now (the delay
+    /// lines keep their contents); `set_initial` restarts them from it again.
+    pub fn set_seed(&mut self, seed: u64) {
+        self.seed = seed;
+        for s in self.sensors.iter_mut() {
+            s.reseed(seed);
+        }
+        self.speed_sensor.reseed(seed);
+    }
+
+    pub fn seed(&self) -> u64 {
+        self.seed
+    }
+
+    fn reset_sensors(&mut self) {
+        for (j, s) in self.sensors.iter_mut().enumerate() {
+            self.out.sensor_readings[j] = s.reset(self.seed, self.out.sensors[j]);
+        }
+        self.out.measured_speed_rad_s = self.speed_sensor.reset(self.seed, self.out.speed_rad_s);
+    }
+
+    fn sample_sensors(&mut self) {
+        for (j, s) in self.sensors.iter_mut().enumerate() {
+            self.out.sensor_readings[j] = s.sample(self.out.sensors[j]);
+        }
+        self.out.measured_speed_rad_s = self.speed_sensor.sample(self.out.speed_rad_s);
     }
 
     /// Advance by `dt` with `input` held. Errors only if the integrator cannot proceed.
@@ -671,6 +866,12 @@ impl Plant {
             // AMBs beyond the configured ones are ignored, missing ones give no force.
             for (i, f) in mine.amb_force_n.iter_mut().enumerate() {
                 *f = input.amb_force_n.get(i).copied().unwrap_or([0.0; 2]);
+            }
+            for (i, c) in mine.amb_current_cmd_a.iter_mut().enumerate() {
+                *c = input.amb_current_cmd_a.get(i).copied().unwrap_or([0.0; 2]);
+            }
+            for (i, e) in mine.amb_enabled.iter_mut().enumerate() {
+                *e = input.amb_enabled.get(i).copied().unwrap_or([false; 2]);
             }
             mine.drive_enabled = input.drive_enabled;
             mine.speed_setpoint_rad_s = input.speed_setpoint_rad_s;
@@ -710,6 +911,7 @@ impl Plant {
             },
         )?;
         self.refresh_output();
+        self.sample_sensors();
         Ok(&self.out)
     }
 
@@ -760,6 +962,20 @@ impl Plant {
         for (d, p) in self.out.amb_displacement_m.iter_mut().zip(&md.amb_ports) {
             *d = [p.dot(&y[..m]), p.dot(&y[m..2 * m])];
         }
+        for (a, o) in self.out.amb_axes.iter_mut().enumerate() {
+            let Some((act, idx)) = &md.actuators[a] else {
+                continue;
+            };
+            let spa = act.states_per_axis();
+            for (ax, ao) in o.iter_mut().enumerate() {
+                let coils = &y[idx + ax * spa..idx + (ax + 1) * spa];
+                ao.current_a = act.control_current_a(coils);
+                ao.coil_current_a = [coils[0], if spa == 2 { coils[1] } else { 0.0 }];
+                ao.enabled = md.input.amb_enabled[a][ax];
+                ao.displacement_m = md.amb_axis_x[a][ax];
+                ao.force_n = md.amb_axis_f[a][ax];
+            }
+        }
         self.out.drive_torque_n_m = md.last_drive_torque;
         self.out.brake_torque_n_m = md.last_brake_torque;
     }
@@ -808,5 +1024,25 @@ impl Plant {
 
     pub fn state_dim(&self) -> usize {
         self.model.n
+    }
+
+    /// The compiled actuator of each AMB (None without `[ambs.actuator]`), for ki, ks
+    /// and the force law.
+    pub fn actuator(&self, amb: usize) -> Option<&AmbActuator> {
+        self.model.actuators.get(amb)?.as_ref().map(|(a, _)| a)
+    }
+
+    /// Number of AMBs (with or without an actuator).
+    pub fn amb_count(&self) -> usize {
+        self.model.amb_ports.len()
+    }
+
+    /// The position sensors (names, axes, gain, noise, quantisation, delay).
+    pub fn position_sensors(&self) -> &[PositionSensor] {
+        &self.sensors
+    }
+
+    pub fn speed_sensor(&self) -> &SpeedSensor {
+        &self.speed_sensor
     }
 }

@@ -412,6 +412,7 @@ fn outputs(load: f64) -> Vec<PlantOutput> {
                 amb_displacement_m: vec![],
                 drive_torque_n_m: 0.0,
                 brake_torque_n_m: 0.0,
+                ..Default::default()
             }
         })
         .collect()
