@@ -26,8 +26,9 @@ fn flywheel_drop_bounces_synchronises_then_settles() {
     let input = p.idle_input();
     let dt = 5e-4;
     let n = (3.0 / dt) as usize;
-    // Per unit: last time it was out of sync (surface speeds more than 5 % apart).
-    let mut last_out = vec![0.0f64; units];
+    // Per unit: the first time its surface speed comes within 5 % of the rotor's.
+    // (Afterwards a unit out of contact slows down under its drag until the next hit.)
+    let mut first_sync = vec![f64::INFINITY; units];
     let mut early_ratio: f64 = 0.0;
     let mut speed = Vec::with_capacity(n);
     let mut trans_speed = Vec::with_capacity(n);
@@ -37,8 +38,8 @@ fn flywheel_drop_bounces_synchronises_then_settles() {
         let rotor_surface = o.speed_rad_s * rotor_r;
         for (i, u) in o.units.iter().flatten().enumerate() {
             let ratio = u.roller_speed_rad_s.abs() * roller_r / rotor_surface;
-            if (ratio - 1.0).abs() > 0.05 {
-                last_out[i] = o.time_s;
+            if (ratio - 1.0).abs() <= 0.05 && first_sync[i].is_infinite() {
+                first_sync[i] = o.time_s;
             }
             if o.time_s <= 0.05 {
                 early_ratio = early_ratio.max(ratio);
@@ -51,8 +52,9 @@ fn flywheel_drop_bounces_synchronises_then_settles() {
         }
         prev = (b.x_m, b.y_m);
     }
-    let t_sync = last_out.iter().cloned().fold(0.0, f64::max);
-    let k_sync = (t_sync / dt) as usize;
+    let t_sync = first_sync.iter().cloned().fold(0.0, f64::max);
+    assert!(t_sync.is_finite(), "not every unit synchronised: {first_sync:?}");
+    let k_sync = ((t_sync / dt) as usize).min(n - 1);
     eprintln!(
         "early unit/rotor surface speed ≤ {early_ratio:.3}; all units synchronised at {t_sync:.3} s; rotor {:.0} → {:.0} rpm",
         omega0 * 30.0 / std::f64::consts::PI,
