@@ -21,6 +21,8 @@ pub trait System {
     }
 }
 
+const PI_BETA: f64 = 0.04;
+const PI_ALPHA: f64 = 0.2 - 0.75 * PI_BETA;
 const C2: f64 = 1.0 / 5.0;
 const C3: f64 = 3.0 / 10.0;
 const C4: f64 = 4.0 / 5.0;
@@ -73,6 +75,9 @@ pub struct Dopri5 {
     pub h: f64,
     /// k[0] holds f(t, y) of the current state.
     fsal_valid: bool,
+    /// Error of the last accepted step (PI control) and whether the last try failed.
+    err_old: f64,
+    rejected_last: bool,
     pub stats: Stats,
 }
 
@@ -96,6 +101,8 @@ impl Dopri5 {
             min_step: 1e-12,
             h: max_step.min(1e-6), // as in `restart`
             fsal_valid: false,
+            err_old: 1e-4,
+            rejected_last: false,
             stats: Stats {
                 min_step_s: f64::INFINITY,
                 ..Default::default()
@@ -112,6 +119,8 @@ impl Dopri5 {
     /// proposal, as after `new`, so a rerun repeats a fresh integrator bit for bit.
     pub fn restart(&mut self) {
         self.h = self.max_step.min(1e-6);
+        self.err_old = 1e-4;
+        self.rejected_last = false;
         self.fsal_valid = false;
     }
 
@@ -185,11 +194,17 @@ impl Dopri5 {
                 std::mem::swap(k1, k7);
                 self.stats.accepted += 1;
                 self.stats.min_step_s = self.stats.min_step_s.min(h);
-                let fac = if err == 0.0 {
-                    5.0
-                } else {
-                    (0.9 * err.powf(-0.2)).clamp(0.2, 5.0)
-                };
+                // PI step control (Gustafsson; Hairer–Wanner's DOPRI5: β = 0.04,
+                // α = 0.2 − 0.75 β): remembering the last error damps the step-size
+                // oscillation that causes rejections through a contact.
+                let e = err.max(1e-10);
+                let mut fac =
+                    (0.9 * e.powf(-PI_ALPHA) * self.err_old.powf(PI_BETA)).clamp(0.2, 5.0);
+                if self.rejected_last {
+                    fac = fac.min(1.0);
+                }
+                self.err_old = e.max(1e-4);
+                self.rejected_last = false;
                 // A step shortened to land on t_end does not shrink the proposal.
                 self.h = if fac < 1.0 {
                     h * fac
@@ -203,6 +218,7 @@ impl Dopri5 {
                 }
             } else {
                 self.stats.rejected += 1;
+                self.rejected_last = true;
                 let fac = if err.is_finite() {
                     (0.9 * err.powf(-0.2)).clamp(0.1, 0.9)
                 } else {
