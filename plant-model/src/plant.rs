@@ -807,7 +807,7 @@ impl Plant {
             min_step_s: f64::INFINITY,
             ..Default::default()
         };
-        self.refresh_output();
+        self.refresh_output(true);
         self.reset_sensors();
         self.reset_peaks();
     }
@@ -826,7 +826,7 @@ impl Plant {
             self.y[idx + ax * spa..idx + (ax + 1) * spa].copy_from_slice(&target[..spa]);
         }
         self.integ.invalidate();
-        self.refresh_output();
+        self.refresh_output(true);
         true
     }
 
@@ -879,6 +879,7 @@ impl Plant {
             self.integ.invalidate();
         }
         let t_end = self.t + dt;
+        let accepted_before = self.integ.stats.accepted;
         let (peaks, unit_peaks) = (&mut self.out.bearings, &mut self.out.units);
         self.integ.integrate(
             &mut self.model,
@@ -910,17 +911,23 @@ impl Plant {
                 changed | model.advance_elastomers(t)
             },
         )?;
-        self.refresh_output();
+        // After an accepted step the last evaluation (the FSAL stage, or the re-evaluation
+        // after a discrete update) was at the final state: its scratch is the output.
+        let stepped = self.integ.stats.accepted > accepted_before;
+        self.refresh_output(!stepped);
         self.sample_sensors();
         Ok(&self.out)
     }
 
-    fn refresh_output(&mut self) {
-        // Evaluate at the current state so that outputs never depend on which stage of
-        // the integrator ran last (mem::take of a Vec does not allocate).
-        let mut dy = std::mem::take(&mut self.model.scratch_dy);
-        self.model.rhs(self.t, &self.y, &mut dy);
-        self.model.scratch_dy = dy;
+    /// Fill the outputs from the contact scratch. `evaluate`: evaluate the right-hand
+    /// side at the current state first (needed unless the integrator just finished a
+    /// step there; mem::take of a Vec does not allocate).
+    fn refresh_output(&mut self, evaluate: bool) {
+        if evaluate {
+            let mut dy = std::mem::take(&mut self.model.scratch_dy);
+            self.model.rhs(self.t, &self.y, &mut dy);
+            self.model.scratch_dy = dy;
+        }
         let md = &self.model;
         let m = md.m;
         let y = &self.y;
