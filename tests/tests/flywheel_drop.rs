@@ -53,7 +53,10 @@ fn flywheel_drop_bounces_synchronises_then_settles() {
         prev = (b.x_m, b.y_m);
     }
     let t_sync = first_sync.iter().cloned().fold(0.0, f64::max);
-    assert!(t_sync.is_finite(), "not every unit synchronised: {first_sync:?}");
+    assert!(
+        t_sync.is_finite(),
+        "not every unit synchronised: {first_sync:?}"
+    );
     let k_sync = ((t_sync / dt) as usize).min(n - 1);
     eprintln!(
         "early unit/rotor surface speed ≤ {early_ratio:.3}; all units synchronised at {t_sync:.3} s; rotor {:.0} → {:.0} rpm",
