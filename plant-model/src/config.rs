@@ -45,6 +45,10 @@ pub struct RigConfig {
     pub drive: DriveConfig,
     #[serde(default)]
     pub integrator: IntegratorConfig,
+    /// `[controller]`: the AMB controller's section, opaque here (the plant never
+    /// reads it; amb-tools parses it with amb-controller's `ControllerConfig`).
+    #[serde(default)]
+    pub controller: Option<toml::Value>,
 }
 
 #[derive(Debug, Clone, Deserialize)]
@@ -665,23 +669,7 @@ impl RigConfig {
         file: &str,
         base_dir: Option<&Path>,
     ) -> Result<RigConfig, ConfigError> {
-        let de = toml::Deserializer::parse(text).map_err(|e| ConfigError {
-            file: file.into(),
-            key: "(syntax)".into(),
-            message: one_line(&e.to_string()),
-        })?;
-        let cfg: RigConfig = serde_path_to_error::deserialize(de).map_err(|e| {
-            let key = e.path().to_string();
-            ConfigError {
-                file: file.into(),
-                key: if key == "." {
-                    "(top level)".into()
-                } else {
-                    key
-                },
-                message: one_line(&e.into_inner().to_string()),
-            }
-        })?;
+        let cfg: RigConfig = parse_toml(text, file)?;
         let mut cfg = cfg;
         cfg.validate().map_err(|(key, message)| ConfigError {
             file: file.into(),
@@ -1233,6 +1221,31 @@ fn validate_actuator(v: &mut Validator, k: &str, a: &AmbConfig, act: &ActuatorCo
             );
         }
     }
+}
+
+/// Deserialize TOML text into `T`; a syntax error, unknown key or wrong type comes back
+/// as a [`ConfigError`] with the key path (shared by rig and material files).
+pub fn parse_toml<T: serde::de::DeserializeOwned>(
+    text: &str,
+    file: &str,
+) -> Result<T, ConfigError> {
+    let de = toml::Deserializer::parse(text).map_err(|e| ConfigError {
+        file: file.into(),
+        key: "(syntax)".into(),
+        message: one_line(&e.to_string()),
+    })?;
+    serde_path_to_error::deserialize(de).map_err(|e| {
+        let key = e.path().to_string();
+        ConfigError {
+            file: file.into(),
+            key: if key == "." {
+                "(top level)".into()
+            } else {
+                key
+            },
+            message: one_line(&e.into_inner().to_string()),
+        }
+    })
 }
 
 fn one_line(s: &str) -> String {

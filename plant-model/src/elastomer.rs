@@ -565,24 +565,7 @@ impl Material {
 
     /// Parse and validate TOML text; `file` is only used in error messages.
     pub fn from_toml_str(text: &str, file: &str) -> Result<Material, ConfigError> {
-        let one_line = |s: &str| s.split_whitespace().collect::<Vec<_>>().join(" ");
-        let de = toml::Deserializer::parse(text).map_err(|e| ConfigError {
-            file: file.into(),
-            key: "(syntax)".into(),
-            message: one_line(&e.to_string()),
-        })?;
-        let m: Material = serde_path_to_error::deserialize(de).map_err(|e| {
-            let key = e.path().to_string();
-            ConfigError {
-                file: file.into(),
-                key: if key == "." {
-                    "(top level)".into()
-                } else {
-                    key
-                },
-                message: one_line(&e.into_inner().to_string()),
-            }
-        })?;
+        let m: Material = crate::config::parse_toml(text, file)?;
         m.validate().map_err(|(key, message)| ConfigError {
             file: file.into(),
             key,
