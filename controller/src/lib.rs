@@ -22,6 +22,7 @@ pub mod config;
 pub mod controller;
 pub mod filters;
 pub mod layout;
+pub mod linear;
 pub mod pid;
 pub mod runtime;
 pub mod supervisor;

@@ -24,33 +24,46 @@ struct Cli {
 #[derive(Subcommand, Debug)]
 enum Cmd {
     /// Open-loop drop: AMB forces off from t = 0, rotor released at a position and
-    /// velocity in the bearing planes; writes an MCAP file and prints a summary.
+    /// velocity in the bearing planes; writes an MCAP file and prints a summary. With
+    /// --closed-loop --scenario: the rig's [controller] levitates, spins and drops the
+    /// rotor as the scenario commands (controller and plant in lockstep, one process).
     Sim {
         /// Rig file, e.g. configs/rigs/expander.toml.
         rig: PathBuf,
-        /// Drop speed (default: the rig's top speed), rpm.
+        /// Drop speed (default: the rig's top speed), rpm. Open loop only.
         #[arg(long)]
         speed: Option<f64>,
         /// Start position and velocity relative to the bearing centres: X,Y,VX,VY in
         /// m and m/s (default 0,0,0,0; 000_… used 50 % of the gap and v0 = 0.01 m/s
-        /// in backward-whirl direction).
+        /// in backward-whirl direction). Open loop only.
         #[arg(long, value_name = "X,Y,VX,VY", allow_hyphen_values = true)]
         from: Option<String>,
-        /// Simulated time, s.
-        #[arg(long, default_value_t = 1.0)]
-        duration: f64,
+        /// Simulated time, s (default 1). Open loop only: a closed-loop run lasts as
+        /// its scenario says.
+        #[arg(long)]
+        duration: Option<f64>,
         /// Output file.
         #[arg(long, default_value = "drop.mcap")]
         out: PathBuf,
-        /// Output sample rate, Hz (at least 1750, the 003_… logging rate).
-        #[arg(long, default_value_t = 5_000.0)]
-        rate: f64,
-        /// Free coast: do not engage the rig's configured brake.
+        /// Output sample rate, Hz (at least 1750, the 003_… logging rate; default
+        /// 5000). Closed loop: overrides the scenario's log_rate_hz and must divide
+        /// the loop rate.
+        #[arg(long)]
+        rate: Option<f64>,
+        /// Free coast: do not engage the rig's configured brake. Open loop only.
         #[arg(long)]
         coast: bool,
         /// Seconds after the drop during which the drive keeps the speed (003_…: 1.0 s).
-        #[arg(long, default_value_t = 0.0)]
-        drive_hold: f64,
+        /// Open loop only (default 0).
+        #[arg(long)]
+        drive_hold: Option<f64>,
+        /// Run the rig's [controller] against the plant in lockstep (needs --scenario).
+        #[arg(long, requires = "scenario")]
+        closed_loop: bool,
+        /// Scenario file (configs/scenarios/*.toml): the operator commands of a
+        /// closed-loop run.
+        #[arg(long, requires = "closed_loop", value_name = "FILE")]
+        scenario: Option<PathBuf>,
     },
     /// Natural frequencies, damping ratios and whirl directions of the rotor.
     Modes {
@@ -124,16 +137,41 @@ pub fn main() -> ExitCode {
             rate,
             coast,
             drive_hold,
-        } => cmd_sim(
-            &rig,
-            speed,
-            from.as_deref(),
-            duration,
-            &out,
-            rate,
-            !coast,
-            drive_hold,
-        ),
+            closed_loop,
+            scenario,
+        } => {
+            if closed_loop {
+                let open_only = [
+                    ("--speed", speed.is_some()),
+                    ("--from", from.is_some()),
+                    ("--duration", duration.is_some()),
+                    ("--coast", coast),
+                    ("--drive-hold", drive_hold.is_some()),
+                ];
+                match open_only.iter().find(|(_, given)| *given) {
+                    Some((flag, _)) => Err(format!(
+                        "{flag} is for open-loop drops; a closed-loop run takes speeds, times and the coast-down from its scenario"
+                    )),
+                    None => cmd_sim_closed_loop(
+                        &rig,
+                        scenario.as_deref().unwrap_or(Path::new("")),
+                        &out,
+                        rate,
+                    ),
+                }
+            } else {
+                cmd_sim(
+                    &rig,
+                    speed,
+                    from.as_deref(),
+                    duration.unwrap_or(1.0),
+                    &out,
+                    rate.unwrap_or(5_000.0),
+                    !coast,
+                    drive_hold.unwrap_or(0.0),
+                )
+            }
+        }
         Cmd::Modes {
             rig,
             speed,
@@ -244,6 +282,68 @@ fn cmd_sim(
     let summary = run_drop(&cfg, &spec, |o| log.write(o)).map_err(|e| e.to_string())?;
     log.finish()?;
     print_summary(&summary, out);
+    Ok(())
+}
+
+/// `amb sim --closed-loop --scenario`: rig, its [controller], the scenario; the
+/// load-time checks (wiring, stability) refuse a mismatched or unstable loop.
+fn cmd_sim_closed_loop(
+    rig: &Path,
+    scenario_path: &Path,
+    out: &Path,
+    rate: Option<f64>,
+) -> Result<(), String> {
+    use crate::closed_loop::{self, RecordInfo, Recorder, RunEnd, Scenario};
+    let (cfg, text) = load(rig)?;
+    let file = rig.display().to_string();
+    let ctrl = closed_loop::controller_config(&cfg, &file).map_err(|e| e.to_string())?;
+    let sc = Scenario::load(scenario_path).map_err(|e| e.to_string())?;
+    let sc_text = std::fs::read_to_string(scenario_path)
+        .map_err(|e| format!("{}: {e}", scenario_path.display()))?;
+    let log_rate_hz = rate.unwrap_or(sc.scenario.log_rate_hz);
+    if log_rate_hz < crate::drop_sim::MIN_OUTPUT_RATE_HZ {
+        return Err(format!(
+            "output rate {log_rate_hz} Hz is below {} Hz (the 003_… logging rate)",
+            crate::drop_sim::MIN_OUTPUT_RATE_HZ
+        ));
+    }
+    closed_loop::log_decimation(ctrl.loop_rate_hz, log_rate_hz).map_err(|e| {
+        let what = if rate.is_some() {
+            "--rate"
+        } else {
+            "scenario.log_rate_hz"
+        };
+        format!("{what}: {e}")
+    })?;
+    // Build (and check) before creating the output file.
+    let mut cl =
+        closed_loop::ClosedLoop::new(&cfg, &ctrl, &sc, &file).map_err(|e| e.to_string())?;
+    let f =
+        std::fs::File::create(out).map_err(|e| format!("{}: cannot create: {e}", out.display()))?;
+    let sc_path = scenario_path.display().to_string();
+    let info = RecordInfo {
+        rig: &cfg,
+        rig_path: &file,
+        rig_text: &text,
+        scenario: &sc,
+        scenario_path: &sc_path,
+        scenario_text: &sc_text,
+        log_rate_hz,
+    };
+    let mut rec = Recorder::new(std::io::BufWriter::new(f), &cl, &info)
+        .map_err(|e| format!("{}: {e}", out.display()))?;
+    let end = cl
+        .run_until(f64::INFINITY, &mut |o, c, n| rec.observe(o, c, n))
+        .map_err(|e| e.to_string())?;
+    rec.finish()?;
+    println!("{}", cl.summary(end.describe()));
+    println!("wrote {}", out.display());
+    if end == RunEnd::Refused {
+        return Err(format!(
+            "scenario {} stopped: a command was refused",
+            scenario_path.display()
+        ));
+    }
     Ok(())
 }
 

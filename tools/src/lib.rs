@@ -4,11 +4,14 @@
 //! plant (plant-model) to anything else; the controller never depends on the plant.
 //!
 //! - [`drop_sim`]: open-loop drop runs (`amb sim`, `amb bench`);
+//! - [`closed_loop`]: controller and plant in lockstep (`amb sim --closed-loop`);
 //! - [`mcap_log`]: MCAP output of the plant's channels;
 //! - [`cli`]: command-line front end of `amb`.
 
 pub mod cli;
+pub mod closed_loop;
 pub mod cmd_analyze;
 pub mod drop_sim;
 pub mod mcap_log;
 pub mod severity;
+pub mod stability;

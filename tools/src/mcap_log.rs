@@ -3,6 +3,8 @@
 //! is documented in docs/mcap-format.md. The file holds only simulated time: the same
 //! config and inputs give the same bytes.
 
+use amb_controller::layout::MAX_AXES;
+use amb_controller::Command;
 use mcap::records::{MessageHeader, Metadata};
 use mcap::{Attachment, WriteOptions, Writer};
 use plant_model::PlantOutput;
@@ -69,6 +71,153 @@ const SENSOR_SCHEMA: &str = r#"{
   "required": ["t_s", "a_m", "b_m"]
 }"#;
 
+const CONTROLLER_STATE_SCHEMA: &str = r#"{
+  "title": "amb_hil.ControllerState",
+  "description": "Supervisor state and drive/brake commands of the AMB controller (closed-loop runs)",
+  "type": "object",
+  "properties": {
+    "t_s": {"type": "number", "description": "time of the sample the command answers, s"},
+    "cycle": {"type": "integer", "description": "sample counter"},
+    "state": {"type": "string", "enum": ["Landed", "Levitating", "Levitated", "Spinning", "Dropped", "CoastDown", "EStop"]},
+    "armed": {"type": "boolean"},
+    "alarms": {"type": "integer", "description": "latched alarms: bit 0 position, bit 1 sensor fault, bit 2 watchdog"},
+    "drive_enabled": {"type": "boolean"},
+    "speed_setpoint_rad_s": {"type": "number"},
+    "measured_speed_rad_s": {"type": "number", "description": "speed as the controller read it"},
+    "brake_engaged": {"type": "boolean"},
+    "brake_torque_n_m": {"type": "number", "description": "brake torque the controller requests, N m"}
+  },
+  "required": ["t_s", "cycle", "state", "armed", "alarms", "drive_enabled", "speed_setpoint_rad_s", "measured_speed_rad_s", "brake_engaged", "brake_torque_n_m"]
+}"#;
+
+const ENABLE_SCHEMA: &str = r#"{
+  "title": "amb_hil.EnableMask",
+  "description": "Amplifier enables commanded by the controller; index/bit i = control axis i (radial AMB a: 2a x, 2a+1 y; 4 axial)",
+  "type": "object",
+  "properties": {
+    "t_s": {"type": "number"},
+    "mask": {"type": "integer", "description": "bit i set = axis i enabled"},
+    "enabled": {"type": "array", "items": {"type": "boolean"}, "minItems": 5, "maxItems": 5},
+    "saturated_mask": {"type": "integer", "description": "bit i set = axis i at its current limit this cycle"}
+  },
+  "required": ["t_s", "mask", "enabled", "saturated_mask"]
+}"#;
+
+const AXIS_VECTOR_SCHEMA: &str = r#"{
+  "title": "amb_hil.AxisVector",
+  "description": "One value per control axis (index i: radial AMB a has 2a x and 2a+1 y in its own axes; 4 axial; 0 where not configured)",
+  "type": "object",
+  "properties": {
+    "t_s": {"type": "number"},
+    "values": {"type": "array", "items": {"type": "number"}, "minItems": 5, "maxItems": 5}
+  },
+  "required": ["t_s", "values"]
+}"#;
+
+const CONTROLLER_POSITION_SCHEMA: &str = r#"{
+  "title": "amb_hil.ControllerPosition",
+  "description": "Rotor position as the controller computes it at the AMB planes in bearing axes, and its setpoint, per control axis, m",
+  "type": "object",
+  "properties": {
+    "t_s": {"type": "number"},
+    "position_m": {"type": "array", "items": {"type": "number"}, "minItems": 5, "maxItems": 5},
+    "setpoint_m": {"type": "array", "items": {"type": "number"}, "minItems": 5, "maxItems": 5}
+  },
+  "required": ["t_s", "position_m", "setpoint_m"]
+}"#;
+
+const AMB_SCHEMA: &str = r#"{
+  "title": "amb_hil.AmbAxes",
+  "description": "One radial AMB of the co-simulated plant in its own two axes (index 0 = x at axis_angle_deg, 1 = y, 90 deg ahead): measured currents, amplifier enables and the truth",
+  "type": "object",
+  "properties": {
+    "t_s": {"type": "number"},
+    "current_a": {"type": "array", "items": {"type": "number"}, "description": "measured control current per axis, A (em-bias (i+ - i-)/2, pm-bias the control coil)"},
+    "coil_current_a": {"type": "array", "items": {"type": "array", "items": {"type": "number"}}, "description": "measured coil currents per axis, A: em-bias [i+, i-], pm-bias [i, 0]"},
+    "enabled": {"type": "array", "items": {"type": "boolean"}, "description": "amplifier enabled per axis (as the plant holds it)"},
+    "displacement_m": {"type": "array", "items": {"type": "number"}, "description": "truth: rotor displacement along each axis, m"},
+    "force_n": {"type": "array", "items": {"type": "number"}, "description": "truth: actuator force along each axis, N"}
+  },
+  "required": ["t_s", "current_a", "coil_current_a", "enabled", "displacement_m", "force_n"]
+}"#;
+
+const EVENT_SCHEMA: &str = r#"{
+  "title": "amb_hil.ControllerEvent",
+  "description": "Something that happened: a supervisor event or a scenario step (one message each, not periodic)",
+  "type": "object",
+  "properties": {
+    "t_s": {"type": "number"},
+    "cycle": {"type": "integer"},
+    "kind": {"type": "string", "description": "state, drop, alarm, drive-disabled, brake-applied, brake-released, samples-missed, lift-off-saturation, events-lost, scenario-step, scenario-refused, scenario-end"},
+    "text": {"type": "string"}
+  },
+  "required": ["t_s", "cycle", "kind", "text"]
+}"#;
+
+#[derive(Serialize)]
+struct ControllerStateMsg<'a> {
+    t_s: f64,
+    cycle: u32,
+    state: &'a str,
+    armed: bool,
+    alarms: u8,
+    drive_enabled: bool,
+    speed_setpoint_rad_s: f64,
+    measured_speed_rad_s: f64,
+    brake_engaged: bool,
+    brake_torque_n_m: f64,
+}
+
+#[derive(Serialize)]
+struct EnableMsg {
+    t_s: f64,
+    mask: u8,
+    enabled: [bool; MAX_AXES],
+    saturated_mask: u8,
+}
+
+#[derive(Serialize)]
+struct AxisVectorMsg {
+    t_s: f64,
+    values: [f64; MAX_AXES],
+}
+
+#[derive(Serialize)]
+struct ControllerPositionMsg {
+    t_s: f64,
+    position_m: [f64; MAX_AXES],
+    setpoint_m: [f64; MAX_AXES],
+}
+
+#[derive(Serialize)]
+struct AmbMsg {
+    t_s: f64,
+    current_a: [f64; 2],
+    coil_current_a: [[f64; 2]; 2],
+    enabled: [bool; 2],
+    displacement_m: [f64; 2],
+    force_n: [f64; 2],
+}
+
+#[derive(Serialize)]
+struct EventMsg<'a> {
+    t_s: f64,
+    cycle: u32,
+    kind: &'a str,
+    text: &'a str,
+}
+
+/// Channel ids of the closed-loop channels.
+struct ControllerChannels {
+    state: u16,
+    enable: u16,
+    current: u16,
+    position: u16,
+    events: u16,
+    amb: Vec<u16>,
+    reading: Vec<u16>,
+}
+
 #[derive(Serialize)]
 struct BearingMsg {
     t_s: f64,
@@ -113,6 +262,7 @@ pub struct PlantLog<W: Write + Seek> {
     unit_ch: Vec<Vec<u16>>,
     sensor_ch: Vec<u16>,
     rotor_ch: u16,
+    ctl: Option<ControllerChannels>,
     seq: u32,
     buf: Vec<u8>,
 }
@@ -286,6 +436,7 @@ impl<W: Write + Seek> PlantLog<W> {
             unit_ch,
             sensor_ch,
             rotor_ch,
+            ctl: None,
             seq: 0,
             buf: Vec::with_capacity(512),
         })
@@ -362,6 +513,189 @@ impl<W: Write + Seek> PlantLog<W> {
             )?;
         }
         Ok(())
+    }
+
+    /// Add the closed-loop channels (controller state, enables, current commands,
+    /// positions, events; per AMB its measured currents; per sensor plane the readings
+    /// the controller sees). `amb_names` and `sensor_names` in rig order.
+    pub fn add_controller_channels(
+        &mut self,
+        amb_names: &[String],
+        sensor_names: &[String],
+    ) -> Result<(), mcap::McapError> {
+        let js = "jsonschema";
+        let w = &mut self.w;
+        let none = BTreeMap::new();
+        let s_state = w.add_schema(
+            "amb_hil.ControllerState",
+            js,
+            CONTROLLER_STATE_SCHEMA.as_bytes(),
+        )?;
+        let s_en = w.add_schema("amb_hil.EnableMask", js, ENABLE_SCHEMA.as_bytes())?;
+        let s_vec = w.add_schema("amb_hil.AxisVector", js, AXIS_VECTOR_SCHEMA.as_bytes())?;
+        let s_pos = w.add_schema(
+            "amb_hil.ControllerPosition",
+            js,
+            CONTROLLER_POSITION_SCHEMA.as_bytes(),
+        )?;
+        let s_amb = w.add_schema("amb_hil.AmbAxes", js, AMB_SCHEMA.as_bytes())?;
+        let s_ev = w.add_schema("amb_hil.ControllerEvent", js, EVENT_SCHEMA.as_bytes())?;
+        let s_sens = w.add_schema("amb_hil.SensorPlane", js, SENSOR_SCHEMA.as_bytes())?;
+        let state = w.add_channel(s_state, "/controller/state", "json", &none)?;
+        let enable = w.add_channel(s_en, "/controller/enable_mask", "json", &none)?;
+        let current = w.add_channel(s_vec, "/controller/current_command", "json", &none)?;
+        let position = w.add_channel(s_pos, "/controller/position", "json", &none)?;
+        let events = w.add_channel(s_ev, "/controller/events", "json", &none)?;
+        let mut amb = Vec::new();
+        for n in amb_names {
+            amb.push(w.add_channel(s_amb, &format!("/plant/amb/{n}"), "json", &none)?);
+        }
+        let mut reading = Vec::new();
+        for n in sensor_names {
+            reading.push(w.add_channel(
+                s_sens,
+                &format!("/plant/sensor_reading/{n}"),
+                "json",
+                &none,
+            )?);
+        }
+        self.ctl = Some(ControllerChannels {
+            state,
+            enable,
+            current,
+            position,
+            events,
+            amb,
+            reading,
+        });
+        Ok(())
+    }
+
+    /// One sample of the periodic closed-loop channels: the command and the plant output
+    /// it answers (measured coil currents, enables, sensor readings).
+    pub fn write_controller(&mut self, o: &PlantOutput, c: &Command) -> Result<(), String> {
+        let Some(ch) = self.ctl.as_ref() else {
+            return Err("controller channels not added".into());
+        };
+        let (st, en, cu, po) = (ch.state, ch.enable, ch.current, ch.position);
+        let (n_amb, n_rd) = (ch.amb.len(), ch.reading.len());
+        let t_ns = (o.time_s * 1e9).round() as u64;
+        let t_s = o.time_s;
+        let state = format!("{:?}", c.state);
+        self.put(
+            st,
+            t_ns,
+            &ControllerStateMsg {
+                t_s,
+                cycle: c.cycle,
+                state: &state,
+                armed: c.armed,
+                alarms: c.alarms.0,
+                drive_enabled: c.drive_enabled,
+                speed_setpoint_rad_s: c.speed_setpoint_rad_s,
+                measured_speed_rad_s: o.measured_speed_rad_s,
+                brake_engaged: c.brake_engaged,
+                brake_torque_n_m: c.brake_torque_n_m,
+            },
+        )?;
+        let mut enabled = [false; MAX_AXES];
+        for (i, e) in enabled.iter_mut().enumerate() {
+            *e = c.enable_mask.contains(i);
+        }
+        self.put(
+            en,
+            t_ns,
+            &EnableMsg {
+                t_s,
+                mask: c.enable_mask.0,
+                enabled,
+                saturated_mask: c.saturated.0,
+            },
+        )?;
+        self.put(
+            cu,
+            t_ns,
+            &AxisVectorMsg {
+                t_s,
+                values: c.current_a,
+            },
+        )?;
+        self.put(
+            po,
+            t_ns,
+            &ControllerPositionMsg {
+                t_s,
+                position_m: c.position_m,
+                setpoint_m: c.setpoint_m,
+            },
+        )?;
+        for a in 0..n_amb.min(o.amb_axes.len()) {
+            let ax = &o.amb_axes[a];
+            let ch = self.ctl.as_ref().map_or(0, |c| c.amb[a]);
+            self.put(
+                ch,
+                t_ns,
+                &AmbMsg {
+                    t_s,
+                    current_a: [ax[0].current_a, ax[1].current_a],
+                    coil_current_a: [ax[0].coil_current_a, ax[1].coil_current_a],
+                    enabled: [ax[0].enabled, ax[1].enabled],
+                    displacement_m: [ax[0].displacement_m, ax[1].displacement_m],
+                    force_n: [ax[0].force_n, ax[1].force_n],
+                },
+            )?;
+        }
+        for j in 0..n_rd.min(o.sensor_readings.len()) {
+            let r = o.sensor_readings[j];
+            let ch = self.ctl.as_ref().map_or(0, |c| c.reading[j]);
+            self.put(
+                ch,
+                t_ns,
+                &SensorMsg {
+                    t_s,
+                    a_m: r[0],
+                    b_m: r[1],
+                },
+            )?;
+        }
+        Ok(())
+    }
+
+    /// One event message on `/controller/events`.
+    pub fn write_event(
+        &mut self,
+        t_s: f64,
+        cycle: u32,
+        kind: &str,
+        text: &str,
+    ) -> Result<(), String> {
+        let Some(ch) = self.ctl.as_ref().map(|c| c.events) else {
+            return Err("controller channels not added".into());
+        };
+        let t_ns = (t_s * 1e9).round() as u64;
+        self.put(
+            ch,
+            t_ns,
+            &EventMsg {
+                t_s,
+                cycle,
+                kind,
+                text,
+            },
+        )
+    }
+
+    /// Attach a file (e.g. the scenario) as it was loaded.
+    pub fn attach(&mut self, name: &str, media_type: &str, data: &[u8]) -> Result<(), String> {
+        self.w
+            .attach(&Attachment {
+                log_time: 0,
+                create_time: 0,
+                name: name.into(),
+                media_type: media_type.into(),
+                data: std::borrow::Cow::Borrowed(data),
+            })
+            .map_err(|e| e.to_string())
     }
 
     /// Write the summary section and flush.

@@ -1,0 +1,915 @@
+//! Load-time stability check of the closed loop: the plant linearised at the centre,
+//! discretised at the loop rate, closed with the controller's linear state space, and
+//! the eigenvalues of the coupled discrete system.
+//!
+//! **Plant, linearised** (continuous time, then zero-order hold at the loop period T,
+//! exactly as the plant holds a command over an interface period):
+//! - the reduced modal rotor of `Plant::modal()` (the same retained modes, modal
+//!   damping and gyroscopic matrix `amb sim` integrates) at the given spin speed,
+//!   `M η̈ + (D + Ω G) η̇ + K η = Φᵀ f`, both bending planes;
+//! - per AMB with an amplifier under control, the linearised magnetic force
+//!   `F = ks x + ki i` along each actuator axis at the actuator node (`ki`, `ks` of
+//!   `AmbActuator` at the centre, isotropic ks), and its coil current as a first-order
+//!   lag `i' = 2π f_bw (i_cmd − i)` (small signal: no slew or current limit). For
+//!   em-bias only the differential current `(i₊ − i₋)/2` carries force at the centre;
+//!   the common mode is a decoupled stable lag at −2π f_bw and is not built;
+//! - AMBs the controller does not drive keep their passive stiffness (pm-bias
+//!   `4 k i0²/g0³`, or the configured linear value), plus the `[[passive_stiffness]]`
+//!   springs;
+//! - the pedestals with their mass, stiffness and damping. Levitated, the rotor is out of
+//!   contact with the backup bearings, so the bearings are not in the model and the
+//!   pedestals are decoupled from the rotor: their modes are reported (as `pedestal`)
+//!   but the controller cannot move them.
+//!
+//! **Sensors**: the reading of each sensor plane at its own node, in its own axes, times
+//! its gain, delayed by its `delay_samples` (one shift register per channel). Noise and
+//! quantisation do not enter a linear model.
+//!
+//! **Controller** ([`amb_controller::linear`]): the folded sensor → bearing transform,
+//! then per radial axis the PID with filtered derivative and its sections, from the
+//! same coefficients the running controller uses; input `e = −position`, output the
+//! current command of that axis of the AMB with the same index.
+//!
+//! **Timing** (what `amb sim --closed-loop` does each cycle): the controller reads the
+//! sample formed after plant step k, its command is held over step k → k + 1. The
+//! reading itself is `delay_samples` old. [`CheckOptions::command_delay_samples`] adds
+//! whole samples of command latency (a bus, a slower computer) to test robustness.
+//!
+//! **Result**: eigenvalues z of the closed-loop matrix, mapped to `s = ln(z)/T`
+//! (frequency `Im s/2π`, damping `−Re s/|s|`). Frequencies are only defined up to the
+//! loop rate: a structural mode above the Nyquist frequency appears aliased into
+//! [0, f_s/2]; its |z|, and so the stability verdict, is exact. Eigenvalues at z ≈ 0
+//! (pure delays of the discrete controller) have no continuous counterpart and are
+//! only counted. Any |z| ≥ 1 refuses the configuration with a report naming the
+//! unstable modes. Each mode is labelled with the part of the system with the largest
+//! participation in it (rotor modal coordinate, pedestal, coil currents, delay
+//! registers or controller states; participation factors |vᵢ wᵢ| of the right and left
+//! eigenvectors, which need no choice of units) and, for rotor modes at speed, its whirl
+//! from the rotor part of the eigenvector.
+
+use amb_controller::config::ControllerConfig;
+use amb_controller::linear::{LinearController, StateKind};
+use nalgebra::{Complex, DMatrix, DVector};
+use plant_model::analysis::Whirl;
+use plant_model::rotor::RotorFe;
+use plant_model::{Plant, RigConfig};
+use std::fmt;
+
+/// Below this |z| an eigenvalue is a pure delay (deadbeat), not a mode.
+const DEADBEAT_ABS_Z: f64 = 1e-9;
+
+/// Controller and rig positions further apart than this are noted in the report (the
+/// closed-loop runner refuses them at the same tolerance).
+const POSITION_NOTE_M: f64 = 0.5e-3;
+
+/// How many of the lowest modes `Display` prints.
+const LOWEST_SHOWN: usize = 12;
+
+/// What else to model than the defaults of [`check`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CheckOptions {
+    /// Spin speed for the gyroscopic terms, rad/s.
+    pub speed_rad_s: f64,
+    /// Extra whole samples between the controller's output and the amplifier input
+    /// (0: the command is applied over the next plant step, as in the in-process loop).
+    pub command_delay_samples: usize,
+}
+
+impl CheckOptions {
+    pub fn at_speed(speed_rad_s: f64) -> CheckOptions {
+        CheckOptions {
+            speed_rad_s,
+            command_delay_samples: 0,
+        }
+    }
+}
+
+/// Which part of the coupled system dominates a mode's eigenvector.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Part {
+    /// A rotor modal coordinate: 0 rigid translation, 1 rigid tilt, 2.. bending 1, 2, ….
+    Rotor { coordinate: usize },
+    /// The pedestal of backup bearing `bearing` (decoupled while levitated).
+    Pedestal { bearing: usize },
+    /// The AMB coil currents.
+    Coil,
+    /// The controller's own dynamic states (PID integral and derivative, filter sections).
+    Controller,
+    /// Delay registers only (sensor and command delays, the PID's previous error).
+    Delay,
+}
+
+impl fmt::Display for Part {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match *self {
+            Part::Rotor { coordinate: 0 } => write!(f, "rotor rigid translation"),
+            Part::Rotor { coordinate: 1 } => write!(f, "rotor rigid tilt"),
+            Part::Rotor { coordinate } => write!(f, "rotor bending {}", coordinate - 1),
+            Part::Pedestal { bearing } => write!(f, "pedestal {bearing}"),
+            Part::Coil => write!(f, "coil currents"),
+            Part::Controller => write!(f, "controller states"),
+            Part::Delay => write!(f, "delay registers"),
+        }
+    }
+}
+
+/// One closed-loop mode: a real eigenvalue or one of a conjugate pair (Im z > 0).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ClosedLoopMode {
+    pub z_re: f64,
+    pub z_im: f64,
+    /// |z|: ≥ 1 is unstable.
+    pub z_abs: f64,
+    /// s = ln(z)/T, 1/s.
+    pub s_re: f64,
+    pub s_im: f64,
+    /// Damped frequency Im(s)/2π, Hz (0 for a real mode; f_s/2 for a negative real z).
+    pub frequency_hz: f64,
+    /// |s|/2π, Hz.
+    pub natural_frequency_hz: f64,
+    /// −Re(s)/|s| (negative: unstable).
+    pub damping_ratio: f64,
+    /// Dominant part (largest participation) and its share (0..1) of all participation.
+    pub part: Part,
+    pub share: f64,
+    pub whirl: Whirl,
+    /// +1 circular forward, −1 circular backward (rotor coordinates).
+    pub whirl_ratio: f64,
+}
+
+impl ClosedLoopMode {
+    pub fn is_unstable(&self) -> bool {
+        self.z_abs >= 1.0
+    }
+
+    /// A real eigenvalue (one state, not a pair).
+    pub fn is_real(&self) -> bool {
+        self.z_im == 0.0
+    }
+
+    /// How the mode moves: "real, divergent (doubles in 3.1 ms)", "oscillating at
+    /// 61.2 Hz, decaying", ….
+    pub fn describe(&self) -> String {
+        let sense = if self.is_unstable() {
+            if self.s_re > 0.0 {
+                format!(
+                    "divergent, grows ×2 in {}",
+                    fmt_time(std::f64::consts::LN_2 / self.s_re)
+                )
+            } else {
+                "marginal (|z| = 1)".to_string()
+            }
+        } else {
+            "decaying".to_string()
+        };
+        if self.is_real() && self.z_re > 0.0 {
+            format!("real, {sense}")
+        } else if self.is_real() {
+            format!("real negative z: sign-alternating at f_s/2, {sense}")
+        } else {
+            format!("oscillating at {:.1} Hz, {sense}", self.frequency_hz)
+        }
+    }
+}
+
+fn fmt_time(t: f64) -> String {
+    if t < 1e-3 {
+        format!("{:.1} µs", t * 1e6)
+    } else if t < 1.0 {
+        format!("{:.1} ms", t * 1e3)
+    } else {
+        format!("{t:.2} s")
+    }
+}
+
+/// The closed-loop eigen-analysis of one rig and controller at one speed.
+#[derive(Debug, Clone, PartialEq)]
+pub struct StabilityReport {
+    pub rig: String,
+    pub speed_rad_s: f64,
+    pub loop_rate_hz: f64,
+    pub command_delay_samples: usize,
+    /// State counts: rotor (4 per retained mode), coil currents, pedestals (4 each),
+    /// delay registers (sensor + command), controller.
+    pub rotor_states: usize,
+    pub coil_states: usize,
+    pub pedestal_states: usize,
+    pub delay_states: usize,
+    pub controller_states: usize,
+    /// Every mode (one per real eigenvalue or conjugate pair), by natural frequency.
+    pub modes: Vec<ClosedLoopMode>,
+    /// Eigenvalues at z ≈ 0 (pure discrete delays).
+    pub deadbeat: usize,
+    /// Largest |z|.
+    pub max_abs_z: f64,
+    /// Differences between the controller's idea of the rig and the rig (positions,
+    /// angles), parts not analysed (an axial axis), plant AMBs left uncontrolled.
+    pub notes: Vec<String>,
+}
+
+impl StabilityReport {
+    pub fn states(&self) -> usize {
+        self.rotor_states
+            + self.coil_states
+            + self.pedestal_states
+            + self.delay_states
+            + self.controller_states
+    }
+
+    pub fn is_stable(&self) -> bool {
+        self.max_abs_z < 1.0
+    }
+
+    /// The modes with |z| ≥ 1.
+    pub fn unstable(&self) -> impl Iterator<Item = &ClosedLoopMode> {
+        self.modes.iter().filter(|m| m.is_unstable())
+    }
+
+    /// The `n` lowest modes by natural frequency.
+    pub fn lowest(&self, n: usize) -> &[ClosedLoopMode] {
+        &self.modes[..n.min(self.modes.len())]
+    }
+
+    /// The least-damped mode of all.
+    pub fn min_damping(&self) -> Option<&ClosedLoopMode> {
+        self.min_damping_where(|_| true)
+    }
+
+    /// The least-damped mode among those `keep` accepts (e.g. leaving out the
+    /// decoupled pedestals, or modes above the control bandwidth).
+    pub fn min_damping_where(
+        &self,
+        keep: impl Fn(&ClosedLoopMode) -> bool,
+    ) -> Option<&ClosedLoopMode> {
+        self.modes
+            .iter()
+            .filter(|m| keep(m))
+            .min_by(|a, b| a.damping_ratio.total_cmp(&b.damping_ratio))
+    }
+}
+
+fn whirl_str(w: Whirl) -> &'static str {
+    match w {
+        Whirl::Forward => "forward",
+        Whirl::Backward => "backward",
+        Whirl::None => "-",
+    }
+}
+
+fn mode_line(f: &mut fmt::Formatter<'_>, m: &ClosedLoopMode) -> fmt::Result {
+    writeln!(
+        f,
+        "  {:>9.2} {:>10.2} {:>8.4} {:>9.6} {:>9}  {} ({:.0} %)",
+        m.frequency_hz,
+        m.natural_frequency_hz,
+        m.damping_ratio,
+        m.z_abs,
+        whirl_str(m.whirl),
+        m.part,
+        100.0 * m.share
+    )
+}
+
+fn header(f: &mut fmt::Formatter<'_>) -> fmt::Result {
+    writeln!(
+        f,
+        "  {:>9} {:>10} {:>8} {:>9} {:>9}  dominant part",
+        "f_d [Hz]", "f_n [Hz]", "zeta", "|z|", "whirl"
+    )
+}
+
+impl fmt::Display for StabilityReport {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        writeln!(
+            f,
+            "closed loop of {} at {:.0} rpm, loop {:.0} Hz{}: {} states (rotor {}, coils {}, pedestals {}, delays {}, controller {}), {} deadbeat",
+            self.rig,
+            self.speed_rad_s * 30.0 / std::f64::consts::PI,
+            self.loop_rate_hz,
+            if self.command_delay_samples > 0 {
+                format!(" + {} command delay samples", self.command_delay_samples)
+            } else {
+                String::new()
+            },
+            self.states(),
+            self.rotor_states,
+            self.coil_states,
+            self.pedestal_states,
+            self.delay_states,
+            self.controller_states,
+            self.deadbeat
+        )?;
+        if self.is_stable() {
+            write!(f, "STABLE: largest |z| = {:.6}", self.max_abs_z)?;
+        } else {
+            write!(
+                f,
+                "UNSTABLE: {} mode(s) with |z| >= 1 (largest {:.6})",
+                self.unstable().count(),
+                self.max_abs_z
+            )?;
+        }
+        if let Some(m) = self.min_damping() {
+            write!(
+                f,
+                "; least damped: zeta = {:.4} at {:.1} Hz ({})",
+                m.damping_ratio, m.natural_frequency_hz, m.part
+            )?;
+        }
+        writeln!(f)?;
+        if !self.is_stable() {
+            writeln!(f, "unstable modes:")?;
+            header(f)?;
+            for m in self.unstable() {
+                mode_line(f, m)?;
+                writeln!(f, "             {}", m.describe())?;
+            }
+        }
+        writeln!(
+            f,
+            "lowest closed-loop modes ({} of {}):",
+            self.modes.len().min(LOWEST_SHOWN),
+            self.modes.len()
+        )?;
+        header(f)?;
+        for m in self.lowest(LOWEST_SHOWN) {
+            mode_line(f, m)?;
+        }
+        for n in &self.notes {
+            writeln!(f, "note: {n}")?;
+        }
+        Ok(())
+    }
+}
+
+/// Why a configuration was not checked, or was refused.
+#[derive(Debug, thiserror::Error)]
+pub enum StabilityError {
+    /// The `[controller]` section does not build (the key and what is wrong).
+    #[error("controller configuration: {0}")]
+    Controller(#[from] amb_controller::ConfigError),
+    /// The rig model does not build.
+    #[error("rig model: {0}")]
+    Plant(String),
+    /// Controller and rig do not fit together (more AMBs or sensor planes than the rig
+    /// has, an AMB without an actuator model).
+    #[error("controller and rig do not match: {0}")]
+    Mismatch(String),
+    /// The spin speed is not a number.
+    #[error("speed {0} rad/s is not finite")]
+    Speed(f64),
+    /// The closed loop is unstable; the report names the unstable modes.
+    #[error("refused: the closed loop is unstable\n{0}")]
+    Unstable(Box<StabilityReport>),
+}
+
+/// Check the closed loop of `cfg` under `ctrl` at `speed_rad_s` (defaults otherwise).
+pub fn check(
+    cfg: &RigConfig,
+    ctrl: &ControllerConfig,
+    speed_rad_s: f64,
+) -> Result<StabilityReport, StabilityError> {
+    check_with(cfg, ctrl, CheckOptions::at_speed(speed_rad_s))
+}
+
+/// [`check`] with options. Refuses (`StabilityError::Unstable`) when any |z| ≥ 1.
+pub fn check_with(
+    cfg: &RigConfig,
+    ctrl: &ControllerConfig,
+    opt: CheckOptions,
+) -> Result<StabilityReport, StabilityError> {
+    let report = analyse(cfg, ctrl, opt)?;
+    if report.is_stable() {
+        Ok(report)
+    } else {
+        Err(StabilityError::Unstable(Box::new(report)))
+    }
+}
+
+/// Where each block of the closed-loop state vector starts.
+struct Layout {
+    /// Rotor first (η_x, η_y, η̇_x, η̇_y: 4 m states), then the coil currents.
+    coil: usize,
+    ped: usize,
+    /// Number of plant states (rotor + coils + pedestals).
+    np: usize,
+    /// Sensor delay registers: per channel `2p + j`, the start of its chain and length.
+    sens: Vec<(usize, usize)>,
+    /// Command delay registers: per axis, the start of its chain.
+    cmd: Vec<usize>,
+    cmd_len: usize,
+    /// Controller states per radial axis: start.
+    ctl: Vec<usize>,
+    n: usize,
+}
+
+/// The analysis without the verdict (also for unstable configurations).
+pub fn analyse(
+    cfg: &RigConfig,
+    ctrl: &ControllerConfig,
+    opt: CheckOptions,
+) -> Result<StabilityReport, StabilityError> {
+    if !opt.speed_rad_s.is_finite() {
+        return Err(StabilityError::Speed(opt.speed_rad_s));
+    }
+    let lin = LinearController::from_config(ctrl)?;
+    let plant = Plant::new(cfg).map_err(|e| StabilityError::Plant(e.to_string()))?;
+    let fe = RotorFe::from_config(cfg);
+    let md = plant.modal();
+    let m = md.modes();
+    let na = lin.radial_ambs;
+    let nplanes = lin.sensor_planes;
+    let mut notes = Vec::new();
+    if na > plant.amb_count() {
+        return Err(StabilityError::Mismatch(format!(
+            "the controller drives {na} radial AMBs, the rig has {}",
+            plant.amb_count()
+        )));
+    }
+    if nplanes > cfg.sensors.len() {
+        return Err(StabilityError::Mismatch(format!(
+            "the controller reads {nplanes} sensor planes, the rig has {}",
+            cfg.sensors.len()
+        )));
+    }
+    let mut acts = Vec::with_capacity(na);
+    for a in 0..na {
+        let act = plant.actuator(a).ok_or_else(|| {
+            StabilityError::Mismatch(format!(
+                "controller.ambs[{a}] drives rig AMB `{}`, which has no [ambs.actuator]: its force cannot follow a current",
+                cfg.ambs[a].name
+            ))
+        })?;
+        acts.push(act);
+        let (c, r) = (&ctrl.ambs[a], &cfg.ambs[a]);
+        let z = fe.node_z[r.node];
+        if (c.position_m - z).abs() > POSITION_NOTE_M {
+            notes.push(format!(
+                "controller.ambs[{a}].position_m = {} m, rig AMB `{}` is at node {} (z = {z:.4} m)",
+                c.position_m, r.name, r.node
+            ));
+        }
+        if (c.axis_angle_deg - r.axis_angle_deg).abs() > 1e-6 {
+            notes.push(format!(
+                "controller.ambs[{a}].axis_angle_deg = {}°, rig AMB `{}` has {}°",
+                c.axis_angle_deg, r.name, r.axis_angle_deg
+            ));
+        }
+    }
+    for (p, (c, s)) in ctrl.sensor_planes.iter().zip(&cfg.sensors).enumerate() {
+        let z = fe.node_z[s.node];
+        if (c.position_m - z).abs() > POSITION_NOTE_M {
+            notes.push(format!(
+                "controller.sensor_planes[{p}].position_m = {} m, rig sensor `{}` is at node {} (z = {z:.4} m)",
+                c.position_m, s.name, s.node
+            ));
+        }
+        if (c.axis_angle_deg - s.axis_angle_deg).abs() > 1e-6 {
+            notes.push(format!(
+                "controller.sensor_planes[{p}].axis_angle_deg = {}°, rig sensor `{}` has {}°",
+                c.axis_angle_deg, s.name, s.axis_angle_deg
+            ));
+        }
+    }
+    for a in cfg.ambs.iter().skip(na) {
+        notes.push(format!(
+            "rig AMB `{}` is not driven by the controller: only its passive stiffness is modelled",
+            a.name
+        ));
+    }
+    if lin.axial.is_some() {
+        notes.push("the axial axis is not analysed (the plant model has no axial dynamics)".into());
+    }
+
+    // ---- Layout ----
+    let peds: Vec<(usize, &plant_model::config::PedestalConfig)> = cfg
+        .backup_bearings
+        .iter()
+        .enumerate()
+        .filter_map(|(b, bb)| bb.pedestal.as_ref().map(|p| (b, p)))
+        .collect();
+    let nu = 2 * na;
+    let coil = 4 * m;
+    let ped = coil + nu;
+    let np = ped + 4 * peds.len();
+    let mut next = np;
+    let mut sens = Vec::new();
+    for s in plant.position_sensors().iter().take(nplanes) {
+        for _ in 0..2 {
+            sens.push((next, s.delay_samples()));
+            next += s.delay_samples();
+        }
+    }
+    let cmd_len = opt.command_delay_samples;
+    let mut cmd = Vec::new();
+    for _ in 0..nu {
+        cmd.push(next);
+        next += cmd_len;
+    }
+    let delay_end = next;
+    let mut ctl = Vec::new();
+    for ss in &lin.radial {
+        ctl.push(next);
+        next += ss.order();
+    }
+    let lay = Layout {
+        coil,
+        ped,
+        np,
+        sens,
+        cmd,
+        cmd_len,
+        ctl,
+        n: next,
+    };
+
+    // ---- Continuous plant: x' = Ac x + Bc u (u: current command per axis) ----
+    let omega = opt.speed_rad_s;
+    let mut kk = DMatrix::<f64>::zeros(2 * m, 2 * m);
+    let mut cc = DMatrix::<f64>::zeros(2 * m, 2 * m);
+    for i in 0..m {
+        for p in 0..2 {
+            kk[(p * m + i, p * m + i)] = md.stiffness[i];
+            cc[(p * m + i, p * m + i)] = md.damping[i];
+        }
+        for j in 0..m {
+            cc[(i, m + j)] += omega * md.gyro[(i, j)];
+            cc[(m + i, j)] -= omega * md.gyro[(i, j)];
+        }
+    }
+    // A spring to ground of stiffness k at a node (force −k r), both planes.
+    let add_spring = |kk: &mut DMatrix<f64>, row: &[f64], k: f64| {
+        for o in [0, m] {
+            for i in 0..m {
+                for j in 0..m {
+                    kk[(o + i, o + j)] += k * row[i] * row[j];
+                }
+            }
+        }
+    };
+    for (j, a) in cfg.ambs.iter().enumerate() {
+        let row = md.translation_row(a.node);
+        let ks = if j < na {
+            // Enabled amplifier at the centre: ks = 4 k i0²/g0³ along both axes.
+            acts[j].ks_n_m()
+        } else {
+            match plant.actuator(j) {
+                Some(act) => act.passive_stiffness_n_m(),
+                None => a.passive_negative_stiffness_n_m,
+            }
+        };
+        if ks != 0.0 {
+            add_spring(&mut kk, &row, -ks);
+        }
+    }
+    for p in &cfg.passive_stiffness {
+        add_spring(&mut kk, &md.translation_row(p.node), p.stiffness_n_m);
+    }
+    let nc = np;
+    let mut ac = DMatrix::<f64>::zeros(nc, nc);
+    let mut bc = DMatrix::<f64>::zeros(nc, nu);
+    for r in 0..2 * m {
+        ac[(r, 2 * m + r)] = 1.0;
+        let mass = md.mass[r % m];
+        for c in 0..2 * m {
+            ac[(2 * m + r, c)] = -kk[(r, c)] / mass;
+            ac[(2 * m + r, 2 * m + c)] = -cc[(r, c)] / mass;
+        }
+    }
+    for (a, act) in acts.iter().enumerate() {
+        let row = md.translation_row(cfg.ambs[a].node);
+        let ki = act.ki_n_a();
+        for k in 0..2 {
+            let mut e = [0.0; 2];
+            e[k] = 1.0;
+            let dir = act.from_axes(e);
+            let s = lay.coil + 2 * a + k;
+            for i in 0..m {
+                ac[(2 * m + i, s)] += ki * row[i] * dir[0] / md.mass[i];
+                ac[(3 * m + i, s)] += ki * row[i] * dir[1] / md.mass[i];
+            }
+            ac[(s, s)] = -act.bandwidth_rad_s;
+            bc[(s, 2 * a + k)] = act.bandwidth_rad_s;
+        }
+    }
+    for (q, (_, pc)) in peds.iter().enumerate() {
+        let o = lay.ped + 4 * q;
+        // x, y, ẋ, ẏ
+        ac[(o, o + 2)] = 1.0;
+        ac[(o + 1, o + 3)] = 1.0;
+        ac[(o + 2, o)] = -pc.stiffness_x_n_m / pc.mass_kg;
+        ac[(o + 3, o + 1)] = -pc.stiffness_y_n_m / pc.mass_kg;
+        ac[(o + 2, o + 2)] = -pc.damping_x_n_s_m / pc.mass_kg;
+        ac[(o + 3, o + 3)] = -pc.damping_y_n_s_m / pc.mass_kg;
+    }
+
+    // ---- Zero-order hold: exp([[Ac, Bc], [0, 0]] T) = [[Ad, Bd], [0, I]] ----
+    let t = 1.0 / lin.loop_rate_hz;
+    let mut aug = DMatrix::<f64>::zeros(nc + nu, nc + nu);
+    aug.view_mut((0, 0), (nc, nc)).copy_from(&(&ac * t));
+    aug.view_mut((0, nc), (nc, nu)).copy_from(&(&bc * t));
+    let phi = aug.exp();
+    let ad = phi.view((0, 0), (nc, nc)).into_owned();
+    let bd = phi.view((0, nc), (nc, nu)).into_owned();
+
+    // ---- Sensor readings (ideal, before the delay): y = Cs x_plant ----
+    let mut cs = DMatrix::<f64>::zeros(2 * nplanes, np);
+    for (p, s) in plant.position_sensors().iter().take(nplanes).enumerate() {
+        let row = md.translation_row(s.node);
+        for j in 0..2 {
+            for i in 0..m {
+                // Reading j = gain · (to_axes([u, v]))_j, u = row·η_x, v = row·η_y.
+                let mut ex = [0.0; 2];
+                ex[0] = 1.0;
+                let cx = s.to_axes(ex)[j];
+                let cy = s.to_axes([0.0, 1.0])[j];
+                cs[(2 * p + j, i)] = s.gain * cx * row[i];
+                cs[(2 * p + j, m + i)] = s.gain * cy * row[i];
+            }
+        }
+    }
+
+    // ---- Closed loop ----
+    let n = lay.n;
+    // Measured readings as a function of the closed-loop state.
+    let mut cm = DMatrix::<f64>::zeros(2 * nplanes, n);
+    for (ch, &(start, len)) in lay.sens.iter().enumerate() {
+        if len == 0 {
+            cm.view_mut((ch, 0), (1, np)).copy_from(&cs.row(ch));
+        } else {
+            cm[(ch, start + len - 1)] = 1.0;
+        }
+    }
+    // Error per bearing axis: e = −T y.
+    let mut tm = DMatrix::<f64>::zeros(nu, 2 * nplanes);
+    for r in 0..nu {
+        for c in 0..2 * nplanes {
+            tm[(r, c)] = lin.transform[r][c];
+        }
+    }
+    let em = -(&tm * &cm);
+    // Controller output per axis: v = C_k x_k + D_k e_k.
+    let mut vm = DMatrix::<f64>::zeros(nu, n);
+    for (k, ss) in lin.radial.iter().enumerate() {
+        for c in 0..n {
+            vm[(k, c)] = ss.d() * em[(k, c)];
+        }
+        for (j, cj) in ss.c().iter().enumerate() {
+            vm[(k, lay.ctl[k] + j)] += cj;
+        }
+    }
+    // What the amplifiers get this step.
+    let um = if lay.cmd_len == 0 {
+        vm.clone()
+    } else {
+        let mut u = DMatrix::<f64>::zeros(nu, n);
+        for k in 0..nu {
+            u[(k, lay.cmd[k] + lay.cmd_len - 1)] = 1.0;
+        }
+        u
+    };
+    let mut acl = DMatrix::<f64>::zeros(n, n);
+    acl.view_mut((0, 0), (np, np)).copy_from(&ad);
+    let bu = &bd * &um;
+    {
+        let mut top = acl.view_mut((0, 0), (np, n));
+        top += &bu;
+    }
+    for (ch, &(start, len)) in lay.sens.iter().enumerate() {
+        if len == 0 {
+            continue;
+        }
+        acl.view_mut((start, 0), (1, np)).copy_from(&cs.row(ch));
+        for r in 1..len {
+            acl[(start + r, start + r - 1)] = 1.0;
+        }
+    }
+    if lay.cmd_len > 0 {
+        for k in 0..nu {
+            let s = lay.cmd[k];
+            acl.view_mut((s, 0), (1, n)).copy_from(&vm.row(k));
+            for r in 1..lay.cmd_len {
+                acl[(s + r, s + r - 1)] = 1.0;
+            }
+        }
+    }
+    for (k, ss) in lin.radial.iter().enumerate() {
+        let o = lay.ctl[k];
+        for i in 0..ss.order() {
+            for j in 0..ss.order() {
+                acl[(o + i, o + j)] += ss.a(i, j);
+            }
+            for c in 0..n {
+                acl[(o + i, c)] += ss.b()[i] * em[(k, c)];
+            }
+        }
+    }
+
+    // ---- Eigenvalues and their modes ----
+    let eig = acl.clone().complex_eigenvalues();
+    let acl_c: DMatrix<Complex<f64>> = acl.map(|x| Complex::new(x, 0.0));
+    let acl_t = acl_c.transpose();
+    let ctl_kinds: Vec<StateKind> = lin
+        .radial
+        .iter()
+        .flat_map(|ss| ss.state_kinds().iter().copied())
+        .collect();
+    // The part each state belongs to.
+    let group = |i: usize| -> Group {
+        if i < 4 * m {
+            Group::Rotor(i % m)
+        } else if i < lay.ped {
+            Group::Coil
+        } else if i < lay.np {
+            Group::Pedestal((i - lay.ped) / 4)
+        } else if i < delay_end {
+            Group::Delay
+        } else {
+            // The PID's e_{k−1} is a one-sample copy of the error, a delay register.
+            match ctl_kinds[i - delay_end] {
+                StateKind::PreviousError => Group::Delay,
+                _ => Group::Controller,
+            }
+        }
+    };
+    let bearing_of_ped: Vec<usize> = peds.iter().map(|(b, _)| *b).collect();
+    let mut modes = Vec::new();
+    let mut deadbeat = 0;
+    let mut max_abs_z = 0.0f64;
+    let tol = 1e-9 * acl.abs().max().max(1.0);
+    for z in eig.iter() {
+        let za = z.norm();
+        max_abs_z = max_abs_z.max(za);
+        if z.im < -tol {
+            continue;
+        }
+        if za < DEADBEAT_ABS_Z {
+            deadbeat += 1;
+            continue;
+        }
+        let z_im = if z.im.abs() <= tol { 0.0 } else { z.im };
+        let s_re = za.ln() / t;
+        let s_im = z_im.atan2(z.re) / t;
+        let s_abs = s_re.hypot(s_im);
+        let two_pi = 2.0 * std::f64::consts::PI;
+        // Right and left eigenvectors for the labels.
+        let v = inverse_iteration(&acl_c, *z);
+        let w = inverse_iteration(&acl_t, *z);
+        let (part, share, whirl, whirl_ratio) = match (&v, &w) {
+            (Some(v), Some(w)) => classify(
+                v,
+                w,
+                &group,
+                &bearing_of_ped,
+                m,
+                omega != 0.0 && z_im != 0.0,
+            ),
+            _ => (Part::Delay, 0.0, Whirl::None, 0.0),
+        };
+        modes.push(ClosedLoopMode {
+            z_re: z.re,
+            z_im,
+            z_abs: za,
+            s_re,
+            s_im,
+            frequency_hz: s_im.abs() / two_pi,
+            natural_frequency_hz: s_abs / two_pi,
+            damping_ratio: if s_abs > 0.0 { -s_re / s_abs } else { 0.0 },
+            part,
+            share,
+            whirl,
+            whirl_ratio,
+        });
+    }
+    modes.sort_by(|a, b| {
+        a.natural_frequency_hz
+            .total_cmp(&b.natural_frequency_hz)
+            .then(a.frequency_hz.total_cmp(&b.frequency_hz))
+    });
+    Ok(StabilityReport {
+        rig: cfg.rig.name.clone(),
+        speed_rad_s: omega,
+        loop_rate_hz: lin.loop_rate_hz,
+        command_delay_samples: cmd_len,
+        rotor_states: 4 * m,
+        coil_states: nu,
+        pedestal_states: 4 * peds.len(),
+        delay_states: delay_end - np,
+        controller_states: n - delay_end,
+        modes,
+        deadbeat,
+        max_abs_z,
+        notes,
+    })
+}
+
+#[derive(Debug, Clone, Copy)]
+enum Group {
+    /// Modal coordinate.
+    Rotor(usize),
+    Coil,
+    /// Pedestal index (in the order of the pedestals).
+    Pedestal(usize),
+    Delay,
+    Controller,
+}
+
+/// The dominant part of a mode by participation factors `|vᵢ wᵢ|` (right and left
+/// eigenvector): dimensionless, so metres, amperes and controller states compare
+/// without any choice of scales. The share is of their sum over all states; delay
+/// registers (sensor and command delays, the PID's previous error) count in the sum but
+/// name a mode only when no other part takes part in it.
+fn classify(
+    v: &[Complex<f64>],
+    w: &[Complex<f64>],
+    group: &impl Fn(usize) -> Group,
+    bearing_of_ped: &[usize],
+    m: usize,
+    whirl_wanted: bool,
+) -> (Part, f64, Whirl, f64) {
+    let mut rotor = vec![0.0; m];
+    let mut ped = vec![0.0; bearing_of_ped.len()];
+    let (mut coil, mut ctl, mut delay) = (0.0, 0.0, 0.0);
+    let mut total = 0.0;
+    for (i, (x, y)) in v.iter().zip(w).enumerate() {
+        let p = (x * y).norm();
+        total += p;
+        match group(i) {
+            Group::Rotor(k) => rotor[k] += p,
+            Group::Pedestal(q) => ped[q] += p,
+            Group::Coil => coil += p,
+            Group::Controller => ctl += p,
+            Group::Delay => delay += p,
+        }
+    }
+    let argmax = |v: &[f64]| {
+        v.iter()
+            .copied()
+            .enumerate()
+            .fold((0, 0.0), |acc, (k, x)| if x > acc.1 { (k, x) } else { acc })
+    };
+    let rotor_sum: f64 = rotor.iter().sum();
+    let ped_sum: f64 = ped.iter().sum();
+    let (rk, _) = argmax(&rotor);
+    let (pq, _) = argmax(&ped);
+    let cands = [
+        (Part::Rotor { coordinate: rk }, rotor_sum),
+        (
+            Part::Pedestal {
+                bearing: bearing_of_ped.get(pq).copied().unwrap_or(0),
+            },
+            ped_sum,
+        ),
+        (Part::Coil, coil),
+        (Part::Controller, ctl),
+    ];
+    // Delay registers only copy what the rotor did some samples ago: they name a mode
+    // only when nothing else takes part in it.
+    let (part, p) = cands
+        .iter()
+        .copied()
+        .max_by(|a, b| a.1.total_cmp(&b.1))
+        .filter(|c| c.1 > 0.0)
+        .unwrap_or((Part::Delay, delay));
+    let share = if total > 0.0 { p / total } else { 0.0 };
+    let (mut whirl, mut ratio) = (Whirl::None, 0.0);
+    if whirl_wanted && matches!(part, Part::Rotor { .. }) {
+        let (mut num, mut den) = (0.0, 0.0);
+        for i in 0..m {
+            let (x, y) = (v[i], v[m + i]);
+            num += (x * y.conj()).im;
+            den += x.norm_sqr() + y.norm_sqr();
+        }
+        ratio = if den > 0.0 { 2.0 * num / den } else { 0.0 };
+        whirl = if ratio > 0.2 {
+            Whirl::Forward
+        } else if ratio < -0.2 {
+            Whirl::Backward
+        } else {
+            Whirl::None
+        };
+    }
+    (part, share, whirl, ratio)
+}
+
+/// An eigenvector of `a` for the eigenvalue `lam` by shifted inverse iteration.
+fn inverse_iteration(a: &DMatrix<Complex<f64>>, lam: Complex<f64>) -> Option<Vec<Complex<f64>>> {
+    let n = a.nrows();
+    let eps = lam.norm().max(1e-3) * 1e-10;
+    let shift = lam + Complex::new(eps, eps);
+    let mut s = a.clone();
+    for i in 0..n {
+        s[(i, i)] -= shift;
+    }
+    let lu = s.lu();
+    let mut v = DVector::from_fn(n, |i, _| Complex::new(1.0 + 0.01 * i as f64, 0.3));
+    for _ in 0..3 {
+        let w = lu.solve(&v)?;
+        let norm = w.norm();
+        if !norm.is_finite() || norm == 0.0 {
+            return None;
+        }
+        v = w / Complex::new(norm, 0.0);
+    }
+    Some(v.iter().copied().collect())
+}
