@@ -39,6 +39,9 @@ pub struct PlantInput {
     pub drive_enabled: bool,
     pub speed_setpoint_rad_s: f64,
     pub brake_engaged: bool,
+    /// Braking torque commanded by the controller while engaged (e.g. I_p·Ω/t to stop
+    /// in t seconds); `None` uses the rig's `[drive.brake]`.
+    pub brake_torque_n_m: Option<f64>,
 }
 
 impl PlantInput {
@@ -399,6 +402,7 @@ impl Model {
                 drive_enabled: false,
                 speed_setpoint_rad_s: 0.0,
                 brake_engaged: false,
+                brake_torque_n_m: None,
             },
             latched: vec![None; nc],
             contacts: vec![ContactResult::default(); nc],
@@ -441,7 +445,8 @@ impl Model {
     fn brake(&self, omega: f64) -> f64 {
         if self.input.brake_engaged {
             // Smoothed through zero speed so the rotor comes to rest instead of reversing.
-            self.brake_torque * (omega / 0.5).tanh()
+            let torque = self.input.brake_torque_n_m.unwrap_or(self.brake_torque);
+            torque * (omega / 0.5).tanh()
         } else {
             0.0
         }
@@ -772,6 +777,7 @@ impl Plant {
             drive_enabled: false,
             speed_setpoint_rad_s: 0.0,
             brake_engaged: false,
+            brake_torque_n_m: None,
         }
     }
 
@@ -876,6 +882,7 @@ impl Plant {
             mine.drive_enabled = input.drive_enabled;
             mine.speed_setpoint_rad_s = input.speed_setpoint_rad_s;
             mine.brake_engaged = input.brake_engaged;
+            mine.brake_torque_n_m = input.brake_torque_n_m;
             self.integ.invalidate();
         }
         let t_end = self.t + dt;

@@ -200,6 +200,9 @@ impl Wiring {
         input.drive_enabled = cmd.drive_enabled;
         input.speed_setpoint_rad_s = cmd.speed_setpoint_rad_s;
         input.brake_engaged = cmd.brake_engaged;
+        // The supervisor's torque (I_p·Ω/t for `brake <seconds>`, limited) drives the
+        // rig's brake; 0 leaves the torque to the rig's own setting.
+        input.brake_torque_n_m = (cmd.brake_torque_n_m > 0.0).then_some(cmd.brake_torque_n_m);
     }
 }
 
