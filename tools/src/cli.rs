@@ -421,6 +421,20 @@ fn cmd_modes(
             rep.rigid_body_eigenvalues
         );
     }
+    // Linearised AMB actuators at the centre (issue 4: ki and ks at the operating point).
+    let plant = plant_model::Plant::new(&cfg).map_err(|e| e.to_string())?;
+    for (j, amb) in cfg.ambs.iter().enumerate() {
+        if let Some(a) = plant.actuator(j) {
+            println!(
+                "AMB {}: ki {:.1} N/A, ks {:.4e} N/m at the centre (passive stiffness with amplifier off {:.4e} N/m)",
+                amb.name,
+                a.ki_n_a(),
+                a.ks_n_m(),
+                a.passive_stiffness_n_m()
+            );
+        }
+    }
+    println!("free rotor and supports (AMBs off):");
     println!(
         "{:>4} {:>12} {:>12} {:>10} {:>9}",
         "#", "f [Hz]", "f_n [Hz]", "zeta", "whirl"
@@ -445,6 +459,15 @@ fn cmd_modes(
             whirl,
             kind
         );
+    }
+    // With a [controller] section: the levitated closed loop's lowest modes.
+    if cfg.controller.is_some() {
+        let file = rig.display().to_string();
+        let ctrl = crate::closed_loop::controller_config(&cfg, &file).map_err(|e| e.to_string())?;
+        match crate::stability::check(&cfg, &ctrl, speed_rpm * RPM) {
+            Ok(rep) => println!("closed loop with the rig's [controller]:\n{rep}"),
+            Err(e) => return Err(format!("closed loop with the rig's [controller]: {e}")),
+        }
     }
     Ok(())
 }
