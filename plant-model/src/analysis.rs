@@ -247,20 +247,7 @@ fn eigen_modes(
         let (mut whirl, mut ratio) = (Whirl::None, 0.0);
         if classify && lam.im > 1e-6 * scale.sqrt() {
             if let Some(v) = inverse_iteration(&ac, *lam) {
-                let (mut num, mut den) = (0.0, 0.0);
-                for i in 0..m {
-                    let (x, y) = (v[i], v[m + i]);
-                    num += (x * y.conj()).im;
-                    den += x.norm_sqr() + y.norm_sqr();
-                }
-                ratio = if den > 0.0 { 2.0 * num / den } else { 0.0 };
-                whirl = if ratio > 0.2 {
-                    Whirl::Forward
-                } else if ratio < -0.2 {
-                    Whirl::Backward
-                } else {
-                    Whirl::None
-                };
+                (whirl, ratio) = whirl_of(&v, m);
             }
         }
         modes.push(Mode {
@@ -274,6 +261,28 @@ fn eigen_modes(
         });
     }
     modes
+}
+
+/// Whirl direction of a complex mode shape whose first `m` entries are the rotor's x
+/// coordinates and the next `m` its y coordinates: the measure
+/// 2 Σ Im(xᵢ ȳᵢ) / Σ (|xᵢ|² + |yᵢ|²) is +1 for circular forward whirl (y lags x by 90°)
+/// and −1 for circular backward whirl; beyond ±0.2 the mode is classified.
+pub fn whirl_of(v: &[Complex<f64>], m: usize) -> (Whirl, f64) {
+    let (mut num, mut den) = (0.0, 0.0);
+    for i in 0..m {
+        let (x, y) = (v[i], v[m + i]);
+        num += (x * y.conj()).im;
+        den += x.norm_sqr() + y.norm_sqr();
+    }
+    let ratio = if den > 0.0 { 2.0 * num / den } else { 0.0 };
+    let whirl = if ratio > 0.2 {
+        Whirl::Forward
+    } else if ratio < -0.2 {
+        Whirl::Backward
+    } else {
+        Whirl::None
+    };
+    (whirl, ratio)
 }
 
 fn inverse_iteration(a: &DMatrix<Complex<f64>>, lam: Complex<f64>) -> Option<Vec<Complex<f64>>> {

@@ -874,20 +874,7 @@ fn classify(
     let share = if total > 0.0 { p / total } else { 0.0 };
     let (mut whirl, mut ratio) = (Whirl::None, 0.0);
     if whirl_wanted && matches!(part, Part::Rotor { .. }) {
-        let (mut num, mut den) = (0.0, 0.0);
-        for i in 0..m {
-            let (x, y) = (v[i], v[m + i]);
-            num += (x * y.conj()).im;
-            den += x.norm_sqr() + y.norm_sqr();
-        }
-        ratio = if den > 0.0 { 2.0 * num / den } else { 0.0 };
-        whirl = if ratio > 0.2 {
-            Whirl::Forward
-        } else if ratio < -0.2 {
-            Whirl::Backward
-        } else {
-            Whirl::None
-        };
+        (whirl, ratio) = plant_model::analysis::whirl_of(v, m);
     }
     (part, share, whirl, ratio)
 }
