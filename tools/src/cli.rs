@@ -352,7 +352,8 @@ fn print_summary(s: &DropSummary, out: &Path) {
         "drop on {}: {:.0} rpm -> {:.0} rpm in {:.3} s simulated",
         s.rig,
         s.initial_speed_rad_s / RPM,
-        s.final_speed_rad_s / RPM,
+        // The brake law is smoothed through zero speed: a rotor at rest may read −0.1 rpm.
+        (s.final_speed_rad_s / RPM).max(0.0),
         s.simulated_s
     );
     println!(
