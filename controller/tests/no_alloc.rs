@@ -8,44 +8,10 @@ use amb_controller::layout::MAX_SENSOR_PLANES;
 use amb_controller::{
     BearingAxis, Controller, DropPattern, OperatorCommand as Cmd, SensorSample, State,
 };
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
-use std::sync::atomic::{AtomicUsize, Ordering};
-
-struct Counting;
-
-static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
-
-thread_local! {
-    static WATCHING: Cell<bool> = const { Cell::new(false) };
-}
-
-fn note() {
-    if WATCHING.with(Cell::get) {
-        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
-    }
-}
-
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        note();
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn alloc_zeroed(&self, layout: Layout) -> *mut u8 {
-        note();
-        unsafe { System.alloc_zeroed(layout) }
-    }
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        note();
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        unsafe { System.dealloc(ptr, layout) }
-    }
-}
+mod watch_alloc;
 
 #[global_allocator]
-static GLOBAL: Counting = Counting;
+static GLOBAL: watch_alloc::Counting = watch_alloc::Counting;
 
 struct Loop {
     c: Controller,
@@ -100,7 +66,7 @@ fn step_and_command_allocate_nothing() {
             axis: BearingAxis::Y,
         },
     ];
-    WATCHING.with(|w| w.set(true));
+    watch_alloc::watch(true);
     let mut refused = 0;
     for pattern in patterns {
         l.run(10);
@@ -144,8 +110,8 @@ fn step_and_command_allocate_nothing() {
     l.run(10);
     l.c.command(Cmd::Reset).unwrap();
     l.run(10);
-    WATCHING.with(|w| w.set(false));
-    let allocations = ALLOCATIONS.load(Ordering::Relaxed);
+    watch_alloc::watch(false);
+    let allocations = watch_alloc::count();
     println!(
         "{} steps, {refused} refusals, {allocations} allocations",
         l.steps
@@ -154,9 +120,9 @@ fn step_and_command_allocate_nothing() {
     assert!(l.steps > 10_000);
     assert_eq!(allocations, 0);
     // The counter works: an allocation on this thread is seen.
-    WATCHING.with(|w| w.set(true));
+    watch_alloc::watch(true);
     let v = std::hint::black_box(vec![1u8; 16]);
-    WATCHING.with(|w| w.set(false));
+    watch_alloc::watch(false);
     drop(v);
-    assert_eq!(ALLOCATIONS.load(Ordering::Relaxed), 1);
+    assert_eq!(watch_alloc::count(), 1);
 }

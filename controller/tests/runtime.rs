@@ -10,56 +10,15 @@ use amb_controller::runtime::{
     self, rt, step_fn, Discard, EndReason, Histogram, Lockstep, PeriodicTimer, Tick, TimerClock,
 };
 use amb_controller::{Command, Controller, OperatorCommand, SensorSample, State};
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
-use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::Duration;
 
 // ---------------------------------------------------------------- counting allocator
 
-struct Counting;
-
-static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
-
-thread_local! {
-    static WATCHING: Cell<bool> = const { Cell::new(false) };
-}
-
-fn note() {
-    if WATCHING.with(Cell::get) {
-        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
-    }
-}
-
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        note();
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn alloc_zeroed(&self, layout: Layout) -> *mut u8 {
-        note();
-        unsafe { System.alloc_zeroed(layout) }
-    }
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        note();
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        unsafe { System.dealloc(ptr, layout) }
-    }
-}
+mod watch_alloc;
+use watch_alloc::allocations_in;
 
 #[global_allocator]
-static GLOBAL: Counting = Counting;
-
-/// Allocations made by this thread while `f` runs.
-fn allocations_in<T>(f: impl FnOnce() -> T) -> (T, usize) {
-    let before = ALLOCATIONS.load(Ordering::Relaxed);
-    WATCHING.with(|w| w.set(true));
-    let out = f();
-    WATCHING.with(|w| w.set(false));
-    (out, ALLOCATIONS.load(Ordering::Relaxed) - before)
-}
+static GLOBAL: watch_alloc::Counting = watch_alloc::Counting;
 
 // ---------------------------------------------------------------- histogram
 
@@ -309,7 +268,7 @@ fn lockstep_drives_the_controller_through_lift_off() {
     c.command(OperatorCommand::Arm).unwrap();
     c.command(OperatorCommand::Levitate).unwrap();
     // The rotor follows its setpoint exactly: a plant in lockstep with the controller.
-    let last = std::rc::Rc::new(Cell::new(rest));
+    let last = std::rc::Rc::new(std::cell::Cell::new(rest));
     let pos = last.clone();
     let mut cycle = 1u32;
     let mut clock = Lockstep::new(move || {

@@ -2,30 +2,12 @@
 //! A counting global allocator proves it over a drop with contacts, friction, race
 //! spin-up, pedestals and braking.
 
+use amb_integration_tests::{allocations, CountingAlloc};
 use plant_model::config::workspace_config;
 use plant_model::{InitialCondition, Plant, RigConfig};
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::sync::atomic::{AtomicUsize, Ordering};
-
-struct Counting;
-static ALLOCS: AtomicUsize = AtomicUsize::new(0);
-
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, l: Layout) -> *mut u8 {
-        ALLOCS.fetch_add(1, Ordering::Relaxed);
-        unsafe { System.alloc(l) }
-    }
-    unsafe fn dealloc(&self, p: *mut u8, l: Layout) {
-        unsafe { System.dealloc(p, l) }
-    }
-    unsafe fn realloc(&self, p: *mut u8, l: Layout, n: usize) -> *mut u8 {
-        ALLOCS.fetch_add(1, Ordering::Relaxed);
-        unsafe { System.realloc(p, l, n) }
-    }
-}
 
 #[global_allocator]
-static A: Counting = Counting;
+static A: CountingAlloc = CountingAlloc;
 
 #[test]
 fn plant_step_does_not_allocate() {
@@ -37,14 +19,14 @@ fn plant_step_does_not_allocate() {
         velocity_m_s: [0.0, -0.05],
     });
     let mut input = p.idle_input();
-    let before = ALLOCS.load(Ordering::Relaxed);
+    let before = allocations();
     let mut peak = 0.0f64;
     for k in 0..2000 {
         input.brake_engaged = k > 1000;
         let o = p.step(1e-4, &input).unwrap();
         peak = peak.max(o.bearings[0].normal_force_n);
     }
-    let after = ALLOCS.load(Ordering::Relaxed);
+    let after = allocations();
     assert!(peak > 50.0, "the run must include contact ({peak} N)");
     assert_eq!(
         after - before,

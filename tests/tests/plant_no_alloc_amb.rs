@@ -4,30 +4,12 @@
 //! the noisy, delayed readings) that is then dropped, and a 9 t motor (EM bias) whose
 //! amplifiers ramp up and are switched off again.
 
+use amb_integration_tests::{allocations, CountingAlloc};
 use plant_model::config::workspace_config;
 use plant_model::{InitialCondition, Plant, RigConfig};
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::sync::atomic::{AtomicUsize, Ordering};
-
-struct Counting;
-static ALLOCS: AtomicUsize = AtomicUsize::new(0);
-
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, l: Layout) -> *mut u8 {
-        ALLOCS.fetch_add(1, Ordering::Relaxed);
-        unsafe { System.alloc(l) }
-    }
-    unsafe fn dealloc(&self, p: *mut u8, l: Layout) {
-        unsafe { System.dealloc(p, l) }
-    }
-    unsafe fn realloc(&self, p: *mut u8, l: Layout, n: usize) -> *mut u8 {
-        ALLOCS.fetch_add(1, Ordering::Relaxed);
-        unsafe { System.realloc(p, l, n) }
-    }
-}
 
 #[global_allocator]
-static A: Counting = Counting;
+static A: CountingAlloc = CountingAlloc;
 
 #[test]
 fn plant_step_with_actuators_and_sensors_does_not_allocate() {
@@ -56,7 +38,7 @@ fn plant_step_with_actuators_and_sensors_does_not_allocate() {
     let mut int = [[0.0f64; 2]; 2];
     let dt = 1e-4;
     let (mut peak_current, mut peak_force): (f64, f64) = (0.0, 0.0);
-    let before = ALLOCS.load(Ordering::Relaxed);
+    let before = allocations();
     for k in 0..3000 {
         if k == 1500 {
             input.set_all_amplifiers(false);
@@ -74,21 +56,21 @@ fn plant_step_with_actuators_and_sensors_does_not_allocate() {
         }
         peak_force = peak_force.max(o.bearings[0].normal_force_n);
     }
-    let expander_allocs = ALLOCS.load(Ordering::Relaxed) - before;
+    let expander_allocs = allocations() - before;
     // 9 t motor, EM bias: amplifiers on with a command (coils ramping at the slew
     // limit), then off (decay).
     let cfg9 = RigConfig::load(&workspace_config("rigs/motor-9t.toml")).unwrap();
     let mut p9 = Plant::new(&cfg9).unwrap();
     let mut in9 = p9.idle_input();
     let mut coil: f64 = 0.0;
-    let before9 = ALLOCS.load(Ordering::Relaxed);
+    let before9 = allocations();
     for k in 0..400 {
         in9.set_all_amplifiers(k < 200);
         in9.amb_current_cmd_a[0] = [2.0, -1.0];
         let o = p9.step(dt, &in9).unwrap();
         coil = coil.max(o.amb_axes[0][0].coil_current_a[0]);
     }
-    let motor_allocs = ALLOCS.load(Ordering::Relaxed) - before9;
+    let motor_allocs = allocations() - before9;
     assert!(
         peak_current > 0.1,
         "the amplifiers must work ({peak_current} A)"
