@@ -9,7 +9,7 @@ const R: f64 = 0.1;
 const RHO: f64 = 0.011;
 
 fn toml(orbit: &str, side: &str, chain: &str) -> String {
-    format!(
+    let mut s = String::from(
         r#"
 [rig]
 name = "planetary-test"
@@ -29,26 +29,15 @@ length_m = 0.4
 outer_diameter_m = 0.08
 elements = 2
 material = "steel"
-
+"#,
+    );
+    // The same planetary bearing at both ends of the shaft.
+    for (name, node) in [("p", 0), ("q", 2)] {
+        s += &format!(
+            r#"
 [[backup_bearings]]
-name = "p"
-node = 0
-kind = "planetary"
-radial_clearance_m = {C}
-sleeve_radius_m = {R}
-friction_coefficient = 0.15
-damping = {{ model = "none" }}
-[backup_bearings.planetary]
-units = 6
-roller_radius_m = {RHO}
-roller_inertia_kg_m2 = 2.0e-6
-orbit = "{orbit}"
-rotor_side = "{side}"
-{chain}
-
-[[backup_bearings]]
-name = "q"
-node = 2
+name = "{name}"
+node = {node}
 kind = "planetary"
 radial_clearance_m = {C}
 sleeve_radius_m = {R}
@@ -62,7 +51,9 @@ orbit = "{orbit}"
 rotor_side = "{side}"
 {chain}
 "#
-    )
+        );
+    }
+    s
 }
 
 const LINEAR: &str = "[backup_bearings.stiffness.mount]\nstiffness_n_m = 1.0e7\n";
