@@ -1,1 +1,34 @@
+//! rig-io: the bus between the AMB controller and its rig (real or co-simulated).
+//!
+//! | module | idea |
+//! |---|---|
+//! | [`crc`] | CRC-8 SAE J1850 and CRC-16/CCITT-FALSE (AUTOSAR E2E profiles 1 and 5) |
+//! | [`frame`] | one CAN / CAN FD frame, fixed size, no allocation |
+//! | [`layout`] | every message and signal as data: the single source of the codec and the DBC |
+//! | [`message`] | typed messages packed through the layout |
+//! | [`codec`] | messages ↔ frames with E2E protection; loss, repetition and corruption detection |
+//! | [`convert`] | controller types ↔ wire messages; state, command and refusal codes |
+//! | [`load`] | bus load of the real CAN bus a configuration stands for |
+//! | [`dbc`] | the DBC file generated from the layout |
+//! | [`bus`] | the `Bus` trait every transport implements |
+//! | [`transport`] | SocketCAN (vcan or real), iceoryx2 shared memory, in-memory; opening by name |
+//! | [`candump`] | candump `-L` log files: write and parse |
+//! | [`faults`] | seeded, bounded fault injection around any bus |
 
+pub mod bus;
+pub mod candump;
+pub mod codec;
+pub mod convert;
+pub mod crc;
+pub mod dbc;
+pub mod faults;
+pub mod frame;
+pub mod layout;
+pub mod load;
+pub mod message;
+pub mod transport;
+
+pub use bus::{Bus, BusError};
+pub use codec::{Decoder, Encoder, Shape};
+pub use frame::Frame;
+pub use message::Message;

@@ -1,0 +1,79 @@
+//! One interface for every transport: send a frame, receive a frame (with a timeout).
+//!
+//! Why a trait and not an enum: the control loop is generic over its bus, so the
+//! SocketCAN, shared-memory and in-memory paths compile to direct calls with no
+//! dispatch and no allocation; tools that open a bus by name use [`AnyBus`].
+
+use crate::frame::Frame;
+use std::time::Duration;
+
+/// A transport failure (not a refused frame: those are the codec's business).
+#[derive(Debug, thiserror::Error)]
+pub enum BusError {
+    #[error("{bus}: {what}: {source}")]
+    Io {
+        bus: String,
+        what: &'static str,
+        #[source]
+        source: std::io::Error,
+    },
+    #[error("{bus}: {0}", bus = .1)]
+    Setup(String, String),
+    #[error("{0}: the peer is gone")]
+    Closed(String),
+    #[error("bus specification `{0}`: {1}")]
+    Spec(String, String),
+}
+
+/// A CAN-like broadcast bus as one node sees it: what it sends reaches every other
+/// node, not itself (like a CAN socket without `CAN_RAW_RECV_OWN_MSGS`).
+pub trait Bus {
+    /// Queue one frame. Must not block for long (a full queue drops or errors).
+    fn send(&mut self, frame: &Frame) -> Result<(), BusError>;
+    /// The next frame: `Ok(None)` when `timeout` passed without one (`None` = do not
+    /// wait: poll).
+    fn recv(&mut self, timeout: Option<Duration>) -> Result<Option<Frame>, BusError>;
+    /// A name for messages (`vcan0`, `shm:rig1`, `mem`).
+    fn name(&self) -> &str;
+}
+
+impl<B: Bus + ?Sized> Bus for Box<B> {
+    fn send(&mut self, frame: &Frame) -> Result<(), BusError> {
+        (**self).send(frame)
+    }
+    fn recv(&mut self, timeout: Option<Duration>) -> Result<Option<Frame>, BusError> {
+        (**self).recv(timeout)
+    }
+    fn name(&self) -> &str {
+        (**self).name()
+    }
+}
+
+/// Waits in three stages: spin, yield, then short sleeps, so that lockstep over
+/// shared memory answers in microseconds while an idle node does not burn a core.
+#[derive(Debug, Clone, Copy)]
+pub struct Backoff {
+    n: u32,
+}
+
+impl Backoff {
+    pub fn new() -> Backoff {
+        Backoff { n: 0 }
+    }
+    pub fn wait(&mut self) {
+        self.n = self.n.saturating_add(1);
+        if self.n < 64 {
+            std::hint::spin_loop();
+        } else if self.n < 2000 {
+            std::thread::yield_now();
+        } else {
+            std::thread::sleep(Duration::from_micros(50));
+        }
+    }
+}
+
+impl Default for Backoff {
+    fn default() -> Self {
+        Backoff::new()
+    }
+}

@@ -1,0 +1,356 @@
+//! Between the controller's types and the wire messages: what a sample, a command, an
+//! operator command and a refusal look like on the bus. Numbering of states, commands,
+//! patterns and refusal reasons is part of the protocol (docs/can-protocol.md).
+
+use crate::layout::{self, to_phys, to_raw};
+use crate::message::{
+    CommandMsg, OperatorAckMsg, OperatorCmdMsg, SensorMsg, StatusMsg, AXES, PLANES,
+};
+use amb_controller::layout::{AxisMask, MAX_AXES, MAX_SENSOR_PLANES};
+use amb_controller::supervisor::RefusalReason;
+use amb_controller::{
+    BearingAxis, Command, DropPattern, OperatorCommand, Refusal, SensorSample, State,
+};
+
+const _: () = assert!(MAX_AXES == AXES && MAX_SENSOR_PLANES == PLANES);
+
+pub fn state_code(s: State) -> u8 {
+    match s {
+        State::Landed => 0,
+        State::Levitating => 1,
+        State::Levitated => 2,
+        State::Spinning => 3,
+        State::Dropped => 4,
+        State::CoastDown => 5,
+        State::EStop => 6,
+    }
+}
+
+pub fn state_from_code(c: u8) -> Option<State> {
+    Some(match c {
+        0 => State::Landed,
+        1 => State::Levitating,
+        2 => State::Levitated,
+        3 => State::Spinning,
+        4 => State::Dropped,
+        5 => State::CoastDown,
+        6 => State::EStop,
+        _ => return None,
+    })
+}
+
+/// The sample the controller sees from a wire message; `time_s` from the caller's
+/// clock (cycle / loop rate in lockstep).
+pub fn sample_from_msg(m: &SensorMsg, time_s: f64, s: &mut SensorSample) {
+    *s = SensorSample::new(m.cycle, time_s);
+    for j in 0..PLANES {
+        s.radial_m[j] = m.radial_m[j];
+        s.radial_valid[j] = m.radial_valid[j];
+    }
+    s.axial_m = m.axial_m;
+    s.axial_valid = m.axial_valid;
+    s.speed_rad_s = m.speed_rad_s;
+    s.speed_valid = m.speed_valid;
+}
+
+/// The wire command of a controller command.
+pub fn command_msg(c: &Command) -> CommandMsg {
+    CommandMsg {
+        cycle: c.cycle,
+        current_a: c.current_a,
+        enable_mask: c.enable_mask.0,
+        drive_enabled: c.drive_enabled,
+        brake_engaged: c.brake_engaged,
+        brake_torque_n_m: c.brake_torque_n_m,
+        speed_setpoint_rad_s: c.speed_setpoint_rad_s,
+    }
+}
+
+/// The heartbeat of a controller command.
+pub fn status_msg(c: &Command, speed_rad_s: f64, drop_counter: u8) -> StatusMsg {
+    StatusMsg {
+        state: state_code(c.state),
+        armed: c.armed,
+        drive_enabled: c.drive_enabled,
+        brake_engaged: c.brake_engaged,
+        speed_rad_s,
+        cycle: c.cycle,
+        alarms: c.alarms.0,
+        enable_mask: c.enable_mask.0,
+        position_m: c.position_m,
+        saturated: c.saturated.0,
+        drop_counter,
+    }
+}
+
+/// A physical value as the wire carries it (rounded to the signal's LSB, saturated).
+pub fn quantize(l: &layout::MessageLayout, signal: &str, v: f64) -> f64 {
+    match l.signal(signal) {
+        Some(s) => to_phys(s, to_raw(s, v).0),
+        None => v,
+    }
+}
+
+pub const OP_ARM: u8 = 1;
+pub const OP_LEVITATE: u8 = 2;
+pub const OP_SPIN: u8 = 3;
+pub const OP_DROP: u8 = 4;
+pub const OP_BRAKE: u8 = 5;
+pub const OP_COAST: u8 = 6;
+pub const OP_ESTOP: u8 = 7;
+pub const OP_RESET: u8 = 8;
+/// Ask for an immediate status frame (not a supervisor command).
+pub const OP_STATUS: u8 = 9;
+
+/// The wire form of an operator command (`source_node`, `sequence` filled by caller).
+pub fn operator_msg(c: &OperatorCommand, source_node: u8, sequence: u8) -> OperatorCmdMsg {
+    let mut m = OperatorCmdMsg {
+        source_node,
+        sequence,
+        ..OperatorCmdMsg::default()
+    };
+    let axis_code = |a: BearingAxis| match a {
+        BearingAxis::X => 0,
+        BearingAxis::Y => 1,
+    };
+    match *c {
+        OperatorCommand::Arm => m.command = OP_ARM,
+        OperatorCommand::Levitate => m.command = OP_LEVITATE,
+        OperatorCommand::Spin { speed_rad_s } => {
+            m.command = OP_SPIN;
+            m.value = Some(speed_rad_s);
+        }
+        OperatorCommand::Drop { pattern } => {
+            m.command = OP_DROP;
+            match pattern {
+                DropPattern::AllAxes => m.pattern = 0,
+                DropPattern::OneAxisBothAmbs { axis } => {
+                    m.pattern = 1;
+                    m.axis = axis_code(axis);
+                }
+                DropPattern::OneAmb { amb } => {
+                    m.pattern = 2;
+                    m.amb = amb.min(255) as u8;
+                }
+                DropPattern::OneAxisOneAmb { amb, axis } => {
+                    m.pattern = 3;
+                    m.amb = amb.min(255) as u8;
+                    m.axis = axis_code(axis);
+                }
+            }
+        }
+        OperatorCommand::Brake { seconds_to_rest } => {
+            m.command = OP_BRAKE;
+            m.value = seconds_to_rest;
+        }
+        OperatorCommand::Coast => m.command = OP_COAST,
+        OperatorCommand::EStop => m.command = OP_ESTOP,
+        OperatorCommand::Reset => m.command = OP_RESET,
+    }
+    m
+}
+
+/// What a received operator frame asks for.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum OperatorRequest {
+    Command(OperatorCommand),
+    Status,
+}
+
+/// Decode an operator command; `Err` names the malformed field.
+pub fn operator_request(m: &OperatorCmdMsg) -> Result<OperatorRequest, &'static str> {
+    let axis = match m.axis {
+        0 => BearingAxis::X,
+        1 => BearingAxis::Y,
+        _ => return Err("axis code (0 x, 1 y)"),
+    };
+    Ok(OperatorRequest::Command(match m.command {
+        OP_ARM => OperatorCommand::Arm,
+        OP_LEVITATE => OperatorCommand::Levitate,
+        OP_SPIN => OperatorCommand::Spin {
+            speed_rad_s: m.value.ok_or("spin without a speed")?,
+        },
+        OP_DROP => OperatorCommand::Drop {
+            pattern: match m.pattern {
+                0 => DropPattern::AllAxes,
+                1 => DropPattern::OneAxisBothAmbs { axis },
+                2 => DropPattern::OneAmb {
+                    amb: m.amb as usize,
+                },
+                3 => DropPattern::OneAxisOneAmb {
+                    amb: m.amb as usize,
+                    axis,
+                },
+                _ => return Err("drop pattern code (0–3)"),
+            },
+        },
+        OP_BRAKE => OperatorCommand::Brake {
+            seconds_to_rest: m.value,
+        },
+        OP_COAST => OperatorCommand::Coast,
+        OP_ESTOP => OperatorCommand::EStop,
+        OP_RESET => OperatorCommand::Reset,
+        OP_STATUS => return Ok(OperatorRequest::Status),
+        _ => return Err("command code (1–9)"),
+    }))
+}
+
+pub const RESULT_ACCEPTED: u8 = 0;
+pub const RESULT_REFUSED: u8 = 1;
+pub const RESULT_NOT_OPERATOR: u8 = 2;
+pub const RESULT_MALFORMED: u8 = 3;
+
+/// Code and the two numbers of a refusal reason.
+pub fn reason_code(r: &RefusalReason) -> (u8, f64, f64) {
+    match *r {
+        RefusalReason::NotArmed => (1, 0.0, 0.0),
+        RefusalReason::AlreadyArmed => (2, 0.0, 0.0),
+        RefusalReason::NotLanded => (3, 0.0, 0.0),
+        RefusalReason::NotLevitated => (4, 0.0, 0.0),
+        RefusalReason::LiftOffInProgress => (5, 0.0, 0.0),
+        RefusalReason::AlreadyLevitated => (6, 0.0, 0.0),
+        RefusalReason::AlreadyDropped => (7, 0.0, 0.0),
+        RefusalReason::SpeedTooHighForLiftOff {
+            speed_rad_s,
+            max_rad_s,
+        } => (8, speed_rad_s, max_rad_s),
+        RefusalReason::SpeedOutOfRange {
+            requested_rad_s,
+            max_rad_s,
+        } => (9, requested_rad_s, max_rad_s),
+        RefusalReason::StillTurning {
+            speed_rad_s,
+            threshold_rad_s,
+        } => (10, speed_rad_s, threshold_rad_s),
+        RefusalReason::AlarmLatched { alarms } => (11, alarms.0 as f64, 0.0),
+        RefusalReason::EStopActive => (12, 0.0, 0.0),
+        RefusalReason::NotStopped => (13, 0.0, 0.0),
+        RefusalReason::NoSuchAmb { amb, count } => (14, amb as f64, count as f64),
+        RefusalReason::InvalidArgument { .. } => (15, 0.0, 0.0),
+        RefusalReason::NoPolarInertia => (16, 0.0, 0.0),
+        RefusalReason::NoSensorData => (17, 0.0, 0.0),
+    }
+}
+
+/// The text of a refusal as the console shows it, from the ack alone.
+pub fn reason_text(code: u8, a: f64, b: f64) -> String {
+    let rpm = |w: f64| w * 30.0 / std::f64::consts::PI;
+    match code {
+        0 => "accepted".into(),
+        1 => "not armed: send arm while landed first".into(),
+        2 => "already armed".into(),
+        3 => "not landed: arm only with the rotor at rest on its backup bearings".into(),
+        4 => "not levitated: lift the rotor off first".into(),
+        5 => "lift-off in progress: wait until the rotor is levitated".into(),
+        6 => "already levitated".into(),
+        7 => "already dropped: wait until the coast-down has ended".into(),
+        8 => format!(
+            "speed {:.0} rpm too high to lift off (at most {:.0} rpm)",
+            rpm(a),
+            rpm(b)
+        ),
+        9 => format!(
+            "speed setpoint {:.0} rpm outside ±{:.0} rpm",
+            rpm(a),
+            rpm(b)
+        ),
+        10 => format!(
+            "rotor still turning at {:.0} rpm (at rest below {:.0} rpm)",
+            rpm(a),
+            rpm(b)
+        ),
+        11 => format!(
+            "alarm latched ({}): reset while landed to clear it",
+            amb_controller::AlarmFlags(a as u8)
+        ),
+        12 => "e-stop active: reset first".into(),
+        13 => "reset only in e-stop or landed".into(),
+        14 => format!("no radial AMB {a:.0}: the controller has {b:.0}"),
+        15 => "invalid argument".into(),
+        16 => "a time to rest needs supervisor.polar_inertia_kg_m2".into(),
+        17 => "no sensor sample yet: the speed is unknown".into(),
+        _ => format!("unknown reason code {code}"),
+    }
+}
+
+/// The ack of an operator command's outcome.
+pub fn ack_msg(
+    req: &OperatorCmdMsg,
+    outcome: Result<(), &Refusal>,
+    state: State,
+) -> OperatorAckMsg {
+    let mut a = OperatorAckMsg {
+        dest_node: req.source_node,
+        sequence: req.sequence,
+        command: req.command,
+        state: state_code(state),
+        ..OperatorAckMsg::default()
+    };
+    if let Err(r) = outcome {
+        let (c, x, y) = reason_code(&r.reason);
+        a.result = RESULT_REFUSED;
+        a.reason = c;
+        a.value_a = x;
+        a.value_b = y;
+    }
+    a
+}
+
+/// Enable mask from the wire.
+pub fn mask(m: u8) -> AxisMask {
+    AxisMask(m & 0x1F)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn operator_commands_round_trip() {
+        let all = [
+            OperatorCommand::Arm,
+            OperatorCommand::Levitate,
+            OperatorCommand::Spin {
+                speed_rad_s: 3141.5,
+            },
+            OperatorCommand::Drop {
+                pattern: DropPattern::OneAxisOneAmb {
+                    amb: 1,
+                    axis: BearingAxis::Y,
+                },
+            },
+            OperatorCommand::Drop {
+                pattern: DropPattern::OneAxisBothAmbs {
+                    axis: BearingAxis::X,
+                },
+            },
+            OperatorCommand::Drop {
+                pattern: DropPattern::OneAmb { amb: 0 },
+            },
+            OperatorCommand::Drop {
+                pattern: DropPattern::AllAxes,
+            },
+            OperatorCommand::Brake {
+                seconds_to_rest: Some(19.0),
+            },
+            OperatorCommand::Brake {
+                seconds_to_rest: None,
+            },
+            OperatorCommand::Coast,
+            OperatorCommand::EStop,
+            OperatorCommand::Reset,
+        ];
+        for c in all {
+            let m = operator_msg(&c, 7, 3);
+            assert_eq!(operator_request(&m), Ok(OperatorRequest::Command(c)));
+        }
+        let bad = OperatorCmdMsg {
+            command: 42,
+            ..OperatorCmdMsg::default()
+        };
+        assert!(operator_request(&bad).is_err());
+        for c in 0..7 {
+            assert_eq!(state_from_code(c).map(state_code), Some(c));
+        }
+    }
+}

@@ -1,0 +1,403 @@
+//! The protocol's messages as typed values, packed into and out of payloads through the
+//! tables of [`crate::layout`].
+
+use crate::layout::{self, get_raw, put_raw, to_phys, to_raw, MessageLayout, Signal};
+
+/// Control axes on the wire (2 radial AMBs × 2 + axial), as in `amb_controller::layout`.
+pub const AXES: usize = 5;
+/// Radial sensor planes on the wire.
+pub const PLANES: usize = 2;
+
+/// One sensor sample (rig → controller).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct SensorMsg {
+    pub cycle: u32,
+    pub radial_m: [[f64; 2]; PLANES],
+    pub axial_m: f64,
+    pub speed_rad_s: f64,
+    pub radial_valid: [[bool; 2]; PLANES],
+    pub axial_valid: bool,
+    pub speed_valid: bool,
+    /// Enable mask as the amplifiers apply it.
+    pub amp_enabled: u8,
+}
+
+/// One amplifier / drive command (controller → rig).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct CommandMsg {
+    pub cycle: u32,
+    pub current_a: [f64; AXES],
+    pub enable_mask: u8,
+    pub drive_enabled: bool,
+    pub brake_engaged: bool,
+    /// 0: the rig's own brake setting.
+    pub brake_torque_n_m: f64,
+    pub speed_setpoint_rad_s: f64,
+}
+
+/// Amplifier feedback (rig → controller).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct AmpStatusMsg {
+    pub cycle: u32,
+    pub amp_enabled: u8,
+    pub command_timeout: bool,
+    pub measured_a: [f64; AXES],
+}
+
+/// Heartbeat (controller → all).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct StatusMsg {
+    pub state: u8,
+    pub armed: bool,
+    pub drive_enabled: bool,
+    pub brake_engaged: bool,
+    pub speed_rad_s: f64,
+    pub cycle: u32,
+    pub alarms: u8,
+    pub enable_mask: u8,
+    pub position_m: [f64; AXES],
+    pub saturated: u8,
+    pub drop_counter: u8,
+}
+
+/// An alarm raised (controller → all).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct AlarmMsg {
+    pub raised: u8,
+    pub latched: u8,
+    pub cycle: u32,
+    pub state: u8,
+}
+
+/// An operator command (operator → controller).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct OperatorCmdMsg {
+    pub source_node: u8,
+    pub sequence: u8,
+    /// 1 Arm 2 Levitate 3 Spin 4 Drop 5 Brake 6 Coast 7 EStop 8 Reset 9 Status.
+    pub command: u8,
+    pub pattern: u8,
+    pub amb: u8,
+    pub axis: u8,
+    pub value: Option<f64>,
+}
+
+/// The controller's answer.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct OperatorAckMsg {
+    pub dest_node: u8,
+    pub sequence: u8,
+    pub command: u8,
+    /// 0 accepted, 1 refused, 2 not the operator node, 3 malformed.
+    pub result: u8,
+    pub reason: u8,
+    pub state: u8,
+    pub value_a: f64,
+    pub value_b: f64,
+}
+
+/// Any message.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Message {
+    Sensor(SensorMsg),
+    Command(CommandMsg),
+    AmpStatus(AmpStatusMsg),
+    Status(StatusMsg),
+    Alarm(AlarmMsg),
+    OperatorCommand(OperatorCmdMsg),
+    OperatorAck(OperatorAckMsg),
+}
+
+/// Index of each message kind (for per-kind counters).
+pub const KINDS: usize = 7;
+
+impl Message {
+    pub fn layout(&self) -> &'static MessageLayout {
+        match self {
+            Message::Sensor(_) => &layout::SENSOR,
+            Message::Command(_) => &layout::COMMAND,
+            Message::AmpStatus(_) => &layout::AMP_STATUS,
+            Message::Status(_) => &layout::STATUS,
+            Message::Alarm(_) => &layout::ALARM,
+            Message::OperatorCommand(_) => &layout::OPERATOR_COMMAND,
+            Message::OperatorAck(_) => &layout::OPERATOR_ACK,
+        }
+    }
+
+    /// Position in [`layout::MESSAGES`].
+    pub fn kind(&self) -> usize {
+        kind_of(self.layout())
+    }
+
+    /// Pack into `payload` (at least the layout's payload length; zeroed first).
+    /// Returns how many values had to be saturated to their signal's range.
+    pub fn pack(&self, payload: &mut [u8]) -> u32 {
+        let l = self.layout();
+        for b in payload.iter_mut() {
+            *b = 0;
+        }
+        let mut w = Writer {
+            p: payload,
+            l,
+            sat: 0,
+        };
+        match self {
+            Message::Sensor(m) => {
+                let names = [
+                    ["RadialValid0X", "RadialValid0Y"],
+                    ["RadialValid1X", "RadialValid1Y"],
+                ];
+                let vals = [["Radial0X", "Radial0Y"], ["Radial1X", "Radial1Y"]];
+                for j in 0..PLANES {
+                    for k in 0..2 {
+                        w.flag(names[j][k], m.radial_valid[j][k]);
+                        w.put(vals[j][k], m.radial_m[j][k]);
+                    }
+                }
+                w.flag("AxialValid", m.axial_valid);
+                w.flag("SpeedValid", m.speed_valid);
+                w.int("Cycle", m.cycle as i64);
+                w.int("AmpEnabled", m.amp_enabled as i64);
+                w.put("Speed", m.speed_rad_s);
+                w.put("Axial", m.axial_m);
+            }
+            Message::Command(m) => {
+                w.int("EnableMask", m.enable_mask as i64);
+                w.flag("DriveEnable", m.drive_enabled);
+                w.flag("BrakeEngaged", m.brake_engaged);
+                w.int("Cycle", m.cycle as i64);
+                for (k, name) in CURRENTS.iter().enumerate() {
+                    w.put(name, m.current_a[k]);
+                }
+                w.put("BrakeTorque", m.brake_torque_n_m);
+                w.put("SpeedSetpoint", m.speed_setpoint_rad_s);
+            }
+            Message::AmpStatus(m) => {
+                w.int("AmpEnabled", m.amp_enabled as i64);
+                w.flag("CommandTimeout", m.command_timeout);
+                w.int("Cycle", m.cycle as i64);
+                for (k, name) in MEASURED.iter().enumerate() {
+                    w.put(name, m.measured_a[k]);
+                }
+            }
+            Message::Status(m) => {
+                w.int("State", m.state as i64);
+                w.flag("Armed", m.armed);
+                w.flag("DriveEnable", m.drive_enabled);
+                w.flag("BrakeEngaged", m.brake_engaged);
+                w.put("Speed", m.speed_rad_s);
+                w.int("Cycle", m.cycle as i64);
+                w.int("Alarms", m.alarms as i64);
+                w.int("EnableMask", m.enable_mask as i64);
+                for (k, name) in POSITIONS.iter().enumerate() {
+                    w.put(name, m.position_m[k]);
+                }
+                w.int("Saturated", m.saturated as i64);
+                w.int("DropCounter", m.drop_counter as i64);
+            }
+            Message::Alarm(m) => {
+                w.int("Raised", m.raised as i64);
+                w.int("Latched", m.latched as i64);
+                w.int("Cycle", m.cycle as i64);
+                w.int("State", m.state as i64);
+            }
+            Message::OperatorCommand(m) => {
+                w.int("SourceNode", m.source_node as i64);
+                w.int("Sequence", m.sequence as i64);
+                w.int("Command", m.command as i64);
+                w.int("Pattern", m.pattern as i64);
+                w.int("Amb", m.amb as i64);
+                w.int("Axis", m.axis as i64);
+                w.flag("HasValue", m.value.is_some());
+                w.put("Value", m.value.unwrap_or(0.0));
+            }
+            Message::OperatorAck(m) => {
+                w.int("DestNode", m.dest_node as i64);
+                w.int("Sequence", m.sequence as i64);
+                w.int("Command", m.command as i64);
+                w.int("Result", m.result as i64);
+                w.int("Reason", m.reason as i64);
+                w.int("State", m.state as i64);
+                w.put("ValueA", m.value_a);
+                w.put("ValueB", m.value_b);
+            }
+        }
+        w.sat
+    }
+
+    /// Unpack a payload of message kind `kind` (index in [`layout::MESSAGES`]).
+    pub fn unpack(kind: usize, payload: &[u8]) -> Option<Message> {
+        let l = *layout::MESSAGES.get(kind)?;
+        let r = Reader { p: payload, l };
+        Some(match l.fd_id {
+            id if id == layout::SENSOR.fd_id => {
+                let names = [
+                    ["RadialValid0X", "RadialValid0Y"],
+                    ["RadialValid1X", "RadialValid1Y"],
+                ];
+                let vals = [["Radial0X", "Radial0Y"], ["Radial1X", "Radial1Y"]];
+                let mut m = SensorMsg::default();
+                for j in 0..PLANES {
+                    for k in 0..2 {
+                        m.radial_valid[j][k] = r.flag(names[j][k]);
+                        m.radial_m[j][k] = r.get(vals[j][k]);
+                    }
+                }
+                m.axial_valid = r.flag("AxialValid");
+                m.speed_valid = r.flag("SpeedValid");
+                m.cycle = r.int("Cycle") as u32;
+                m.amp_enabled = r.int("AmpEnabled") as u8;
+                m.speed_rad_s = r.get("Speed");
+                m.axial_m = r.get("Axial");
+                Message::Sensor(m)
+            }
+            id if id == layout::COMMAND.fd_id => {
+                let mut m = CommandMsg {
+                    enable_mask: r.int("EnableMask") as u8,
+                    drive_enabled: r.flag("DriveEnable"),
+                    brake_engaged: r.flag("BrakeEngaged"),
+                    cycle: r.int("Cycle") as u32,
+                    brake_torque_n_m: r.get("BrakeTorque"),
+                    speed_setpoint_rad_s: r.get("SpeedSetpoint"),
+                    ..CommandMsg::default()
+                };
+                for (k, name) in CURRENTS.iter().enumerate() {
+                    m.current_a[k] = r.get(name);
+                }
+                Message::Command(m)
+            }
+            id if id == layout::AMP_STATUS.fd_id => {
+                let mut m = AmpStatusMsg {
+                    amp_enabled: r.int("AmpEnabled") as u8,
+                    command_timeout: r.flag("CommandTimeout"),
+                    cycle: r.int("Cycle") as u32,
+                    ..AmpStatusMsg::default()
+                };
+                for (k, name) in MEASURED.iter().enumerate() {
+                    m.measured_a[k] = r.get(name);
+                }
+                Message::AmpStatus(m)
+            }
+            id if id == layout::STATUS.fd_id => {
+                let mut m = StatusMsg {
+                    state: r.int("State") as u8,
+                    armed: r.flag("Armed"),
+                    drive_enabled: r.flag("DriveEnable"),
+                    brake_engaged: r.flag("BrakeEngaged"),
+                    speed_rad_s: r.get("Speed"),
+                    cycle: r.int("Cycle") as u32,
+                    alarms: r.int("Alarms") as u8,
+                    enable_mask: r.int("EnableMask") as u8,
+                    saturated: r.int("Saturated") as u8,
+                    drop_counter: r.int("DropCounter") as u8,
+                    ..StatusMsg::default()
+                };
+                for (k, name) in POSITIONS.iter().enumerate() {
+                    m.position_m[k] = r.get(name);
+                }
+                Message::Status(m)
+            }
+            id if id == layout::ALARM.fd_id => Message::Alarm(AlarmMsg {
+                raised: r.int("Raised") as u8,
+                latched: r.int("Latched") as u8,
+                cycle: r.int("Cycle") as u32,
+                state: r.int("State") as u8,
+            }),
+            id if id == layout::OPERATOR_COMMAND.fd_id => {
+                Message::OperatorCommand(OperatorCmdMsg {
+                    source_node: r.int("SourceNode") as u8,
+                    sequence: r.int("Sequence") as u8,
+                    command: r.int("Command") as u8,
+                    pattern: r.int("Pattern") as u8,
+                    amb: r.int("Amb") as u8,
+                    axis: r.int("Axis") as u8,
+                    value: r.flag("HasValue").then(|| r.get("Value")),
+                })
+            }
+            _ => Message::OperatorAck(OperatorAckMsg {
+                dest_node: r.int("DestNode") as u8,
+                sequence: r.int("Sequence") as u8,
+                command: r.int("Command") as u8,
+                result: r.int("Result") as u8,
+                reason: r.int("Reason") as u8,
+                state: r.int("State") as u8,
+                value_a: r.get("ValueA"),
+                value_b: r.get("ValueB"),
+            }),
+        })
+    }
+}
+
+const CURRENTS: [&str; AXES] = ["Current0", "Current1", "Current2", "Current3", "Current4"];
+const MEASURED: [&str; AXES] = [
+    "Measured0",
+    "Measured1",
+    "Measured2",
+    "Measured3",
+    "Measured4",
+];
+const POSITIONS: [&str; AXES] = [
+    "Position0",
+    "Position1",
+    "Position2",
+    "Position3",
+    "Position4",
+];
+
+/// Index of a layout in [`layout::MESSAGES`].
+pub fn kind_of(l: &MessageLayout) -> usize {
+    layout::MESSAGES
+        .iter()
+        .position(|m| m.fd_id == l.fd_id)
+        .unwrap_or(0)
+}
+
+struct Writer<'a> {
+    p: &'a mut [u8],
+    l: &'static MessageLayout,
+    sat: u32,
+}
+
+impl Writer<'_> {
+    fn sig(&self, name: &str) -> Option<&'static Signal> {
+        self.l.signal(name)
+    }
+    fn put(&mut self, name: &str, v: f64) {
+        if let Some(s) = self.sig(name) {
+            let (raw, sat) = to_raw(s, v);
+            self.sat += sat as u32;
+            put_raw(self.p, s, raw);
+        }
+    }
+    fn int(&mut self, name: &str, v: i64) {
+        if let Some(s) = self.sig(name) {
+            let (lo, hi) = s.raw_range();
+            self.sat += (v < lo || v > hi) as u32;
+            put_raw(self.p, s, v.clamp(lo, hi));
+        }
+    }
+    fn flag(&mut self, name: &str, v: bool) {
+        if let Some(s) = self.sig(name) {
+            put_raw(self.p, s, v as i64);
+        }
+    }
+}
+
+struct Reader<'a> {
+    p: &'a [u8],
+    l: &'static MessageLayout,
+}
+
+impl Reader<'_> {
+    fn get(&self, name: &str) -> f64 {
+        self.l
+            .signal(name)
+            .map_or(0.0, |s| to_phys(s, get_raw(self.p, s)))
+    }
+    fn int(&self, name: &str) -> i64 {
+        self.l.signal(name).map_or(0, |s| get_raw(self.p, s))
+    }
+    fn flag(&self, name: &str) -> bool {
+        self.int(name) != 0
+    }
+}
