@@ -63,6 +63,7 @@ pub fn command_msg(c: &Command) -> CommandMsg {
         brake_engaged: c.brake_engaged,
         brake_torque_n_m: c.brake_torque_n_m,
         speed_setpoint_rad_s: c.speed_setpoint_rad_s,
+        run_end: false,
     }
 }
 

@@ -33,6 +33,8 @@ pub struct CommandMsg {
     /// 0: the rig's own brake setting.
     pub brake_torque_n_m: f64,
     pub speed_setpoint_rad_s: f64,
+    /// Co-simulation only: the run ends after this command.
+    pub run_end: bool,
 }
 
 /// Amplifier feedback (rig → controller).
@@ -41,6 +43,8 @@ pub struct AmpStatusMsg {
     pub cycle: u32,
     pub amp_enabled: u8,
     pub command_timeout: bool,
+    /// Co-simulation only: the plant has stopped.
+    pub rig_stopped: bool,
     pub measured_a: [f64; AXES],
 }
 
@@ -165,6 +169,7 @@ impl Message {
                 w.int("EnableMask", m.enable_mask as i64);
                 w.flag("DriveEnable", m.drive_enabled);
                 w.flag("BrakeEngaged", m.brake_engaged);
+                w.flag("RunEnd", m.run_end);
                 w.int("Cycle", m.cycle as i64);
                 for (k, name) in CURRENTS.iter().enumerate() {
                     w.put(name, m.current_a[k]);
@@ -175,6 +180,7 @@ impl Message {
             Message::AmpStatus(m) => {
                 w.int("AmpEnabled", m.amp_enabled as i64);
                 w.flag("CommandTimeout", m.command_timeout);
+                w.flag("RigStopped", m.rig_stopped);
                 w.int("Cycle", m.cycle as i64);
                 for (k, name) in MEASURED.iter().enumerate() {
                     w.put(name, m.measured_a[k]);
@@ -256,6 +262,7 @@ impl Message {
                     enable_mask: r.int("EnableMask") as u8,
                     drive_enabled: r.flag("DriveEnable"),
                     brake_engaged: r.flag("BrakeEngaged"),
+                    run_end: r.flag("RunEnd"),
                     cycle: r.int("Cycle") as u32,
                     brake_torque_n_m: r.get("BrakeTorque"),
                     speed_setpoint_rad_s: r.get("SpeedSetpoint"),
@@ -270,6 +277,7 @@ impl Message {
                 let mut m = AmpStatusMsg {
                     amp_enabled: r.int("AmpEnabled") as u8,
                     command_timeout: r.flag("CommandTimeout"),
+                    rig_stopped: r.flag("RigStopped"),
                     cycle: r.int("Cycle") as u32,
                     ..AmpStatusMsg::default()
                 };

@@ -13,5 +13,6 @@ pub mod closed_loop;
 pub mod cmd_analyze;
 pub mod drop_sim;
 pub mod mcap_log;
+pub mod rig_link;
 pub mod severity;
 pub mod stability;

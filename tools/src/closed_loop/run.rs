@@ -23,9 +23,11 @@
 //! borrows never overlap: each of the three borrows the shared side only for its own
 //! call.
 
-use super::scenario::{Action, OnRefusal, Scenario, StepConfig};
-use super::summary::{Monitor, ScenarioSummary, StepRecord};
+use super::scenario::Scenario;
+use super::script::Script;
+use super::summary::{Monitor, ScenarioSummary};
 use super::wiring::{Wiring, WiringError};
+use crate::rig_link::wire::{self, Link};
 use amb_controller::runtime::{self, Histogram, Lockstep, Step, Tick};
 use amb_controller::supervisor::Event;
 use amb_controller::{
@@ -34,6 +36,7 @@ use amb_controller::{
 };
 use plant_model::integrator::StepError;
 use plant_model::{InitialCondition, Plant, PlantInput, PlantOutput, RigConfig};
+use rig_io::codec::Shape;
 use std::cell::RefCell;
 use std::time::Instant;
 
@@ -163,6 +166,32 @@ pub fn apply_overrides(rig: &RigConfig, sc: &Scenario) -> (RigConfig, Vec<String
     (cfg, notes)
 }
 
+/// The plant as a scenario starts it: built from `cfg` (the rig with the scenario's
+/// overrides, see [`apply_overrides`]), seeded, the rotor placed. Returns it and the seed.
+pub fn build_plant(cfg: &RigConfig, scenario: &Scenario) -> Result<(Plant, u64), ClosedLoopError> {
+    let mut plant = Plant::new(cfg)?;
+    let seed = scenario.scenario.seed.unwrap_or(cfg.rig.seed);
+    plant.set_seed(seed);
+    let c_min = plant
+        .bearings()
+        .iter()
+        .map(|b| b.clearance_m)
+        .fold(f64::INFINITY, f64::min);
+    let p = scenario.initial.position_m;
+    if p[0].hypot(p[1]) > c_min {
+        return Err(ClosedLoopError::Scenario(format!(
+            "initial.position_m is {:.3e} m from the centre, outside the smallest backup clearance {c_min:.3e} m",
+            p[0].hypot(p[1])
+        )));
+    }
+    plant.set_initial(InitialCondition {
+        speed_rad_s: scenario.initial.speed_rpm * RPM,
+        position_m: p,
+        velocity_m_s: [0.0; 2],
+    });
+    Ok((plant, seed))
+}
+
 /// How [`ClosedLoop::run_until`] returned.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum RunEnd {
@@ -187,16 +216,6 @@ impl RunEnd {
     }
 }
 
-/// The scenario's steps and how far they have got.
-#[derive(Debug, Clone)]
-struct Script {
-    steps: Vec<StepConfig>,
-    next: usize,
-    /// When the next step's conditions first held.
-    since_s: Option<f64>,
-    on_refusal: OnRefusal,
-}
-
 /// The plant side of the loop (shared by the clock and the sink).
 #[derive(Debug, Clone)]
 struct Side {
@@ -207,8 +226,10 @@ struct Side {
     cycle: u32,
     started: bool,
     script: Script,
-    /// Commands decided in the last sink, for the next controller step.
-    pending: Vec<(usize, Action)>,
+    /// The codec between plant and controller (what a bus would carry).
+    link: Link,
+    /// Measured speed of the last sample, as the controller received it.
+    sample_speed_rad_s: f64,
     notes: Vec<Note>,
     monitor: Monitor,
     end: Option<RunEnd>,
@@ -267,26 +288,7 @@ impl ClosedLoop {
             speeds.push(top * RPM);
         }
         let stability = check_stability(&cfg, ctrl, &speeds).map_err(ClosedLoopError::Unstable)?;
-        let mut plant = Plant::new(&cfg)?;
-        let seed = scenario.scenario.seed.unwrap_or(cfg.rig.seed);
-        plant.set_seed(seed);
-        let c_min = plant
-            .bearings()
-            .iter()
-            .map(|b| b.clearance_m)
-            .fold(f64::INFINITY, f64::min);
-        let p = scenario.initial.position_m;
-        if p[0].hypot(p[1]) > c_min {
-            return Err(ClosedLoopError::Scenario(format!(
-                "initial.position_m is {:.3e} m from the centre, outside the smallest backup clearance {c_min:.3e} m",
-                p[0].hypot(p[1])
-            )));
-        }
-        plant.set_initial(InitialCondition {
-            speed_rad_s: scenario.initial.speed_rpm * RPM,
-            position_m: p,
-            velocity_m_s: [0.0; 2],
-        });
+        let (plant, seed) = build_plant(&cfg, scenario)?;
         let input = plant.idle_input();
         let bearing_names = plant.bearings().iter().map(|b| b.name.clone()).collect();
         let bearing_clearance_m = plant.bearings().iter().map(|b| b.clearance_m).collect();
@@ -316,13 +318,9 @@ impl ClosedLoop {
             dt: 1.0 / ctrl.loop_rate_hz,
             cycle: 0,
             started: false,
-            script: Script {
-                steps: scenario.steps.clone(),
-                next: 0,
-                since_s: None,
-                on_refusal: scenario.scenario.on_refusal,
-            },
-            pending: Vec::new(),
+            script: Script::new(scenario, ctrl.loop_rate_hz),
+            link: Link::new(Shape::Fd, ctrl.loop_rate_hz),
+            sample_speed_rad_s: 0.0,
             notes: Vec::new(),
             monitor,
             end: None,
@@ -421,7 +419,9 @@ impl ClosedLoop {
             }
             s.started = true;
             let mut sample = SensorSample::new(0, 0.0);
-            s.wiring.sample(s.plant.output(), s.cycle, &mut sample);
+            let msg = wire::sensor_msg(&s.wiring, s.plant.output(), s.cycle);
+            s.link.sample(&msg, &mut sample);
+            s.sample_speed_rad_s = sample.speed_rad_s;
             s.cycle = s.cycle.wrapping_add(1);
             Some(sample)
         };
@@ -433,13 +433,17 @@ impl ClosedLoop {
         let mut sink = |_tick: &Tick, cmd: &Command| {
             let mut g = shared.borrow_mut();
             let s = &mut **g;
-            s.wiring.apply(cmd, &mut s.input);
+            if let Some(m) = s.link.command(cmd, s.end.is_some()) {
+                wire::apply_command(&s.wiring, &m, &mut s.input);
+            }
             s.monitor.observe(s.plant.output(), cmd);
             if s.monitor.reset_peaks {
                 s.monitor.reset_peaks = false;
                 s.plant.reset_peaks();
             }
-            s.advance_script(cmd);
+            if s.end.is_none() {
+                s.script.advance(cmd, s.sample_speed_rad_s);
+            }
             if s.sink_error.is_none() {
                 if let Err(e) = observe(s.plant.output(), cmd, &s.notes) {
                     s.sink_error = Some(e);
@@ -487,42 +491,12 @@ impl ClosedLoop {
             final_state: self.controller.state(),
             final_speed_rad_s: self.side.plant.output().speed_rad_s,
             alarms: self.controller.last_command().alarms,
-            unfired_steps: self.side.script.steps.len() - self.side.script.next,
+            unfired_steps: self.side.script.unfired(),
             end: end.to_string(),
             integrator: self.side.plant.integrator_stats(),
             compute_ns: [q(50.0), q(99.0), self.compute.max().unwrap_or(0)],
             notes: self.notes.clone(),
             stability: self.stability.clone(),
-        }
-    }
-}
-
-impl Side {
-    /// Check the next step's trigger against this cycle; queue it when it fires.
-    fn advance_script(&mut self, cmd: &Command) {
-        if self.end.is_some() {
-            return;
-        }
-        let Some(step) = self.script.steps.get(self.script.next) else {
-            return;
-        };
-        let t = cmd.time_s;
-        let w = self.plant.output().measured_speed_rad_s.abs();
-        let at = &step.at;
-        let holds = at.time_s.is_none_or(|ts| t + 0.5 * self.dt >= ts)
-            && at.state.is_none_or(|s| s.state() == cmd.state)
-            && at.speed_above_rpm.is_none_or(|v| w >= v * RPM)
-            && at.speed_below_rpm.is_none_or(|v| w <= v * RPM);
-        if holds && self.script.since_s.is_none() {
-            self.script.since_s = Some(t);
-        }
-        if let Some(since) = self.script.since_s {
-            if t + 0.5 * self.dt >= since + at.after_s {
-                let i = self.script.next;
-                self.pending.push((i, step.action()));
-                self.script.next += 1;
-                self.script.since_s = None;
-            }
         }
     }
 }
@@ -540,50 +514,14 @@ impl Step for ScenarioStep<'_, '_> {
         {
             let mut g = self.shared.borrow_mut();
             let s = &mut **g;
-            let t = sample.time_s;
-            for (i, action) in std::mem::take(&mut s.pending) {
-                let what = s.script.steps[i].describe();
-                match action {
-                    Action::End => {
-                        s.monitor.steps.push(StepRecord {
-                            index: i,
-                            what: what.clone(),
-                            t_s: t,
-                            refused: None,
-                        });
-                        s.notes.push(Note {
-                            t_s: t,
-                            kind: "scenario-end",
-                            text: format!("step {i}: end"),
-                        });
-                        s.end = Some(RunEnd::ScenarioEnd);
-                    }
-                    Action::Command(c) => {
-                        let r = self.controller.command(c);
-                        let refused = r.err().map(|e| e.to_string());
-                        s.notes.push(Note {
-                            t_s: t,
-                            kind: if refused.is_some() {
-                                "scenario-refused"
-                            } else {
-                                "scenario-step"
-                            },
-                            text: match &refused {
-                                Some(e) => format!("step {i}: {what}: {e}"),
-                                None => format!("step {i}: {what}"),
-                            },
-                        });
-                        if refused.is_some() && s.script.on_refusal == OnRefusal::Stop {
-                            s.end = Some(RunEnd::Refused);
-                        }
-                        s.monitor.steps.push(StepRecord {
-                            index: i,
-                            what,
-                            t_s: t,
-                            refused,
-                        });
-                    }
-                }
+            let end = s.script.apply(
+                self.controller,
+                sample.time_s,
+                &mut s.notes,
+                &mut s.monitor.steps,
+            );
+            if end.is_some() {
+                s.end = end;
             }
         }
         self.controller.step(sample)

@@ -1,5 +1,6 @@
-//! Between the plant and the controller without a bus: plant output → `SensorSample`,
-//! `Command` → plant input, and the load-time check that both describe the same rig.
+//! The load-time check that the rig file's plant and its `[controller]` describe the
+//! same machine (the mapping itself, plant output ↔ wire messages, is
+//! [`crate::rig_link::wire`]).
 //!
 //! The conventions on both sides (docs/actuators-sensors.md, `amb_controller::layout`):
 //!
@@ -20,10 +21,10 @@
 //! angle or plane position is exactly the kind of error that still levitates on a
 //! stand-in but fails on the rig.
 
-use amb_controller::layout::{AXIAL_AXIS, MAX_RADIAL_AMBS, MAX_SENSOR_PLANES};
-use amb_controller::{Command, ControllerConfig, SensorSample};
+use amb_controller::layout::{MAX_RADIAL_AMBS, MAX_SENSOR_PLANES};
+use amb_controller::ControllerConfig;
 use plant_model::rotor::RotorFe;
-use plant_model::{PlantInput, PlantOutput, RigConfig};
+use plant_model::RigConfig;
 
 /// Largest accepted difference between a controller plane position and the rig's node
 /// position, m. The rig files give positions to the millimetre.
@@ -177,32 +178,6 @@ impl Wiring {
 
     pub fn radial_ambs(&self) -> usize {
         self.ambs
-    }
-
-    /// The controller's sample from a plant output: readings in sensor axes, the
-    /// measured speed, every configured channel valid.
-    pub fn sample(&self, out: &PlantOutput, cycle: u32, s: &mut SensorSample) {
-        *s = SensorSample::new(cycle, out.time_s);
-        for (j, r) in out.sensor_readings.iter().take(self.planes).enumerate() {
-            s.radial_m[j] = *r;
-        }
-        s.speed_rad_s = out.measured_speed_rad_s;
-    }
-
-    /// The plant input from a command: currents and enables per AMB axis, drive, brake.
-    pub fn apply(&self, cmd: &Command, input: &mut PlantInput) {
-        for a in 0..self.ambs.min(input.amb_current_cmd_a.len()) {
-            let (x, y) = (2 * a, 2 * a + 1);
-            input.amb_current_cmd_a[a] = [cmd.current_a[x], cmd.current_a[y]];
-            input.amb_enabled[a] = [cmd.enable_mask.contains(x), cmd.enable_mask.contains(y)];
-        }
-        debug_assert!(!cmd.enable_mask.contains(AXIAL_AXIS));
-        input.drive_enabled = cmd.drive_enabled;
-        input.speed_setpoint_rad_s = cmd.speed_setpoint_rad_s;
-        input.brake_engaged = cmd.brake_engaged;
-        // The supervisor's torque (I_p·Ω/t for `brake <seconds>`, limited) drives the
-        // rig's brake; 0 leaves the torque to the rig's own setting.
-        input.brake_torque_n_m = (cmd.brake_torque_n_m > 0.0).then_some(cmd.brake_torque_n_m);
     }
 }
 

@@ -1,0 +1,8 @@
+//! Plant and controller as separate processes on a bus (`amb plant`, `amb controller`,
+//! `amb operator`, `amb bus …`).
+//!
+//! | module | idea |
+//! |---|---|
+//! | [`wire`] | plant output ↔ wire messages, the in-process codec link, the frame digest |
+
+pub mod wire;
