@@ -22,7 +22,8 @@ pub mod wiring;
 
 pub use record::{RecordInfo, Recorder};
 pub use run::{
-    check_stability, controller_config, event_text, log_decimation, run_scenario, ClosedLoop,
+    apply_overrides, build_plant, check_stability, controller_config, event_text, log_decimation,
+    run_scenario, ClosedLoop,
     ClosedLoopError, Note, Observer, RunEnd,
 };
 pub use scenario::Scenario;

@@ -359,6 +359,11 @@ impl ClosedLoop {
         self.controller.last_command()
     }
 
+    /// Digest of every sensor and command frame so far (see [`crate::rig_link::wire::Digest`]).
+    pub fn link_digest(&self) -> crate::rig_link::wire::Digest {
+        self.side.link.digest
+    }
+
     pub fn monitor(&self) -> &Monitor {
         &self.side.monitor
     }

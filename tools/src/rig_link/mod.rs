@@ -6,3 +6,6 @@
 //! | [`wire`] | plant output ↔ wire messages, the in-process codec link, the frame digest |
 
 pub mod wire;
+pub mod controller_node;
+pub mod plant_node;
+pub mod signals;

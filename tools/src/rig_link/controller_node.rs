@@ -1,0 +1,313 @@
+//! `amb controller`: the controller's loop on a bus, paced by the sensor samples (as an
+//! AMB controller triggered by its ADCs' conversion-complete): each sample is stepped
+//! and answered at once with one command frame.
+//!
+//! Around the step: operator commands from the configured operator node are applied
+//! and acknowledged (accepted, or refused with the supervisor's reason; other nodes get
+//! "not the operator node"), the scenario's steps fire exactly as in the in-process
+//! closed loop (the same [`Script`]), alarms go out in the cycle they are raised, and a
+//! status heartbeat at the status rate. Before the first sample the heartbeat runs on
+//! the wall clock so that the rig knows the controller is there.
+//!
+//! The loop allocates nothing per cycle: messages are fixed-size, frames live in a
+//! heapless vector, the scenario's note buffers are reused.
+
+use super::signals;
+use super::wire::{cycle_time_s, CycleExtender};
+use crate::closed_loop::script::Script;
+use crate::closed_loop::summary::StepRecord;
+use crate::closed_loop::{Note, Scenario};
+use amb_controller::supervisor::Event;
+use amb_controller::{Controller, ControllerConfig, SensorSample, State};
+use rig_io::codec::{Decoder, Encoder, Frames, Shape};
+use rig_io::convert::{self, OperatorRequest};
+use rig_io::message::{AlarmMsg, Message, OperatorCmdMsg};
+use rig_io::Bus;
+use std::time::{Duration, Instant};
+
+/// Options of `amb controller`.
+#[derive(Debug, Clone)]
+pub struct ControllerOptions {
+    pub shape: Shape,
+    /// The only node whose operator commands are obeyed.
+    pub operator_node: u8,
+    pub status_rate_hz: f64,
+    /// Exit when no sample arrives for this long once the rig has started (wall).
+    pub rig_silent_s: f64,
+    /// Exit when the first sample does not come within this long (wall).
+    pub wait_rig_s: f64,
+}
+
+impl Default for ControllerOptions {
+    fn default() -> Self {
+        ControllerOptions {
+            shape: Shape::Fd,
+            operator_node: 16,
+            status_rate_hz: 200.0,
+            rig_silent_s: 5.0,
+            wait_rig_s: 60.0,
+        }
+    }
+}
+
+/// What the controller process did.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct ControllerSummary {
+    pub bus: String,
+    pub cycles: u64,
+    pub last_cycle: u64,
+    pub wall_s: f64,
+    pub final_state: String,
+    pub alarms: String,
+    pub steps: Vec<String>,
+    pub operator_commands: u64,
+    pub operator_refused: u64,
+    pub foreign_operator_commands: u64,
+    pub samples_missed: u64,
+    pub rx_accepted: u64,
+    pub rx_crc_errors: u64,
+    pub rx_lost: u64,
+    pub rx_repeated: u64,
+    pub end: String,
+    /// Step compute time (ns): p50, p99, max.
+    pub compute_ns: [u64; 3],
+}
+
+pub struct ControllerNode<B: Bus> {
+    bus: B,
+    controller: Controller,
+    script: Option<Script>,
+    enc: Encoder,
+    dec: Decoder,
+    frames: Frames,
+    opts: ControllerOptions,
+    cycles: CycleExtender,
+    loop_rate_hz: f64,
+    status_every: u64,
+    drop_counter: u8,
+    notes: Vec<Note>,
+    steps: Vec<StepRecord>,
+    summary: ControllerSummary,
+    compute: amb_controller::runtime::Histogram,
+}
+
+impl<B: Bus> ControllerNode<B> {
+    pub fn new(
+        bus: B,
+        ctrl: &ControllerConfig,
+        scenario: Option<&Scenario>,
+        opts: ControllerOptions,
+    ) -> Result<ControllerNode<B>, String> {
+        let controller = Controller::new(ctrl).map_err(|e| e.to_string())?;
+        if !(opts.status_rate_hz > 0.0 && opts.status_rate_hz <= ctrl.loop_rate_hz) {
+            return Err("the status rate must be in (0, loop rate]".into());
+        }
+        let status_every = (ctrl.loop_rate_hz / opts.status_rate_hz).round().max(1.0) as u64;
+        let summary = ControllerSummary {
+            bus: bus.name().to_string(),
+            cycles: 0,
+            last_cycle: 0,
+            wall_s: 0.0,
+            final_state: String::new(),
+            alarms: String::new(),
+            steps: Vec::new(),
+            operator_commands: 0,
+            operator_refused: 0,
+            foreign_operator_commands: 0,
+            samples_missed: 0,
+            rx_accepted: 0,
+            rx_crc_errors: 0,
+            rx_lost: 0,
+            rx_repeated: 0,
+            end: String::new(),
+            compute_ns: [0; 3],
+        };
+        Ok(ControllerNode {
+            bus,
+            controller,
+            script: scenario.map(|s| Script::new(s, ctrl.loop_rate_hz)),
+            enc: Encoder::new(opts.shape),
+            dec: Decoder::new(opts.shape),
+            frames: Frames::new(),
+            opts,
+            cycles: CycleExtender::default(),
+            loop_rate_hz: ctrl.loop_rate_hz,
+            status_every,
+            drop_counter: 0,
+            notes: Vec::with_capacity(8),
+            steps: Vec::with_capacity(64),
+            summary,
+            compute: amb_controller::runtime::Histogram::new(),
+        })
+    }
+
+    fn send(&mut self, m: &Message) -> Result<(), String> {
+        self.enc.encode(m, &mut self.frames);
+        for f in self.frames.iter() {
+            self.bus.send(f).map_err(|e| e.to_string())?;
+        }
+        Ok(())
+    }
+
+    fn send_status(&mut self, speed_rad_s: f64) -> Result<(), String> {
+        let c = self.controller.last_command();
+        let m = convert::status_msg(c, speed_rad_s, self.drop_counter);
+        self.send(&Message::Status(m))
+    }
+
+    fn operator(&mut self, m: &OperatorCmdMsg, speed_rad_s: f64) -> Result<(), String> {
+        self.summary.operator_commands += 1;
+        let state = self.controller.state();
+        let mut ack = convert::ack_msg(m, Ok(()), state);
+        if m.source_node != self.opts.operator_node {
+            self.summary.foreign_operator_commands += 1;
+            ack.result = convert::RESULT_NOT_OPERATOR;
+        } else {
+            match convert::operator_request(m) {
+                Err(_) => ack.result = convert::RESULT_MALFORMED,
+                Ok(OperatorRequest::Status) => self.send_status(speed_rad_s)?,
+                Ok(OperatorRequest::Command(c)) => {
+                    let r = self.controller.command(c);
+                    if r.is_err() {
+                        self.summary.operator_refused += 1;
+                    }
+                    ack = convert::ack_msg(m, r.as_ref().map(|_| ()), self.controller.state());
+                }
+            }
+        }
+        self.send(&Message::OperatorAck(ack))
+    }
+
+    /// Run until the rig stops, the scenario ends, the rig falls silent or a signal.
+    pub fn run(mut self) -> Result<ControllerSummary, String> {
+        let wall = Instant::now();
+        let mut last_sample = Instant::now();
+        let mut last_beat = Instant::now() - Duration::from_secs(1);
+        let mut started = false;
+        let mut speed = 0.0;
+        let mut sample = SensorSample::new(0, 0.0);
+        let end;
+        loop {
+            if signals::stop_requested() {
+                end = "terminated by a signal".to_string();
+                break;
+            }
+            let wait = if started {
+                Duration::from_millis(50)
+            } else {
+                Duration::from_millis(10)
+            };
+            let f = self.bus.recv(Some(wait)).map_err(|e| e.to_string())?;
+            let Some(f) = f else {
+                if !started {
+                    if last_beat.elapsed() >= Duration::from_millis(10) {
+                        self.send_status(0.0)?;
+                        last_beat = Instant::now();
+                    }
+                    if wall.elapsed().as_secs_f64() > self.opts.wait_rig_s {
+                        end = format!("no rig sample within {} s", self.opts.wait_rig_s);
+                        break;
+                    }
+                } else if last_sample.elapsed().as_secs_f64() > self.opts.rig_silent_s {
+                    end = format!("the rig fell silent for {} s", self.opts.rig_silent_s);
+                    break;
+                }
+                continue;
+            };
+            let msg = match self.dec.decode(&f) {
+                Ok(Some(m)) => m,
+                _ => continue,
+            };
+            match msg {
+                Message::OperatorCommand(m) => self.operator(&m, speed)?,
+                Message::AmpStatus(a) if a.rig_stopped => {
+                    end = "the rig stopped".into();
+                    break;
+                }
+                Message::Sensor(m) => {
+                    if !started {
+                        // The heartbeats before the rig started do not count.
+                        started = true;
+                    }
+                    last_sample = Instant::now();
+                    let c = self.cycles.extend(m.cycle);
+                    convert::sample_from_msg(&m, cycle_time_s(c, self.loop_rate_hz), &mut sample);
+                    speed = sample.speed_rad_s;
+                    let mut run_end = false;
+                    if let Some(script) = &mut self.script {
+                        if script
+                            .apply(&mut self.controller, sample.time_s, &mut self.notes, &mut self.steps)
+                            .is_some()
+                        {
+                            run_end = true;
+                        }
+                    }
+                    let t0 = amb_controller::runtime::monotonic_ns();
+                    let cmd = self.controller.step(&sample);
+                    self.compute
+                        .record(amb_controller::runtime::monotonic_ns().saturating_sub(t0));
+                    let mut cm = convert::command_msg(cmd);
+                    cm.run_end = run_end;
+                    let mut raised = 0u8;
+                    for e in cmd.events.events.iter() {
+                        match *e {
+                            Event::AlarmRaised { alarm } => raised |= alarm.0,
+                            Event::DropTriggered { .. } => {
+                                self.drop_counter = self.drop_counter.wrapping_add(1)
+                            }
+                            Event::SamplesMissed { count } => {
+                                self.summary.samples_missed += count as u64
+                            }
+                            _ => {}
+                        }
+                    }
+                    let alarm = AlarmMsg {
+                        raised,
+                        latched: cmd.alarms.0,
+                        cycle: cmd.cycle,
+                        state: convert::state_code(cmd.state),
+                    };
+                    if let Some(script) = &mut self.script {
+                        script.advance(self.controller.last_command(), speed);
+                    }
+                    self.send(&Message::Command(cm))?;
+                    if raised != 0 {
+                        self.send(&Message::Alarm(alarm))?;
+                    }
+                    self.summary.cycles += 1;
+                    self.summary.last_cycle = c;
+                    if c.is_multiple_of(self.status_every) {
+                        self.send_status(speed)?;
+                    }
+                    for n in self.notes.drain(..) {
+                        self.summary.steps.push(format!("{:.4} s {}: {}", n.t_s, n.kind, n.text));
+                    }
+                    if run_end {
+                        end = "scenario ended".into();
+                        break;
+                    }
+                }
+                _ => {}
+            }
+        }
+        // A final heartbeat with the end state.
+        self.send_status(speed)?;
+        let st = self.dec.stats;
+        let q = |p: f64| self.compute.percentile(p).unwrap_or(0);
+        let mut s = self.summary.clone();
+        s.compute_ns = [q(50.0), q(99.0), self.compute.max().unwrap_or(0)];
+        s.wall_s = wall.elapsed().as_secs_f64();
+        s.final_state = format!("{:?}", self.controller.state());
+        s.alarms = format!("{}", self.controller.last_command().alarms);
+        s.rx_accepted = st.accepted;
+        s.rx_crc_errors = st.crc_errors;
+        s.rx_lost = st.lost;
+        s.rx_repeated = st.repeated;
+        s.end = end;
+        Ok(s)
+    }
+
+    pub fn state(&self) -> State {
+        self.controller.state()
+    }
+}
