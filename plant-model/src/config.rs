@@ -49,6 +49,11 @@ pub struct RigConfig {
     /// reads it; amb-tools parses it with amb-controller's `ControllerConfig`).
     #[serde(default)]
     pub controller: Option<toml::Value>,
+    /// `[bus]`: the real CAN bus the rig's controller talks over (shape, bit rates,
+    /// channels), opaque here; rig-io parses it (`rig_io::load::BusProfile`) for the
+    /// bus-load check.
+    #[serde(default)]
+    pub bus: Option<toml::Value>,
 }
 
 #[derive(Debug, Clone, Deserialize)]

@@ -269,6 +269,12 @@ pub const COMMAND: MessageLayout = MessageLayout {
         ),
         flag("DriveEnable", 1, 0, "drive enabled"),
         flag("BrakeEngaged", 1, 1, "brake engaged"),
+        flag(
+            "RunEnd",
+            1,
+            2,
+            "co-simulation only: the run ends after this command",
+        ),
         int(
             "Cycle",
             2,
@@ -359,6 +365,7 @@ pub const AMP_STATUS: MessageLayout = MessageLayout {
             0,
             "commands stopped: amplifiers switched off",
         ),
+        flag("RigStopped", 1, 1, "co-simulation only: the plant has stopped"),
         int(
             "Cycle",
             2,

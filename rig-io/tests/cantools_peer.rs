@@ -99,6 +99,7 @@ fn command(i: u32) -> Case {
         brake_engaged: i % 2 == 1,
         brake_torque_n_m: 12.5 * f + 0.01,
         speed_setpoint_rad_s: -1047.2 * (f + 0.5),
+        run_end: i == 2,
     };
     (
         Message::Command(m),
@@ -106,6 +107,7 @@ fn command(i: u32) -> Case {
             ("EnableMask", m.enable_mask as f64),
             ("DriveEnable", b(m.drive_enabled)),
             ("BrakeEngaged", b(m.brake_engaged)),
+            ("RunEnd", b(m.run_end)),
             ("Cycle", m.cycle as f64),
             ("Current0", current_a[0]),
             ("Current1", current_a[1]),
@@ -125,6 +127,7 @@ fn amp_status(i: u32) -> Case {
         cycle: 77 * i + 3,
         amp_enabled: 0b0_1111 | (i as u8) << 4,
         command_timeout: i == 1,
+        rig_stopped: i != 1,
         measured_a,
     };
     (
@@ -132,6 +135,7 @@ fn amp_status(i: u32) -> Case {
         vec![
             ("AmpEnabled", m.amp_enabled as f64),
             ("CommandTimeout", b(m.command_timeout)),
+            ("RigStopped", b(m.rig_stopped)),
             ("Cycle", m.cycle as f64),
             ("Measured0", measured_a[0]),
             ("Measured1", measured_a[1]),
@@ -527,6 +531,20 @@ fn half_lsb(factor: f64) -> f64 {
 #[test]
 fn cantools_decodes_every_frame_like_rig_io() {
     let cases = cases();
+    // the hand-written values name exactly the layout's signals
+    for (m, expected) in &cases {
+        let l = m.layout();
+        let mut a: Vec<&str> = expected.iter().map(|(n, _)| *n).collect();
+        let mut b: Vec<&str> = l.signals.iter().map(|s| s.name).collect();
+        a.sort();
+        b.sort();
+        assert_eq!(
+            a, b,
+            "{}: the values written here (left) and the layout's signals (right) differ: \
+             a message field without a signal in rig_io::layout never reaches the wire",
+            l.name
+        );
+    }
     let mut sent = Vec::new();
     let mut log = String::new();
     let mut t = 1_700_000_000.0;

@@ -102,6 +102,17 @@ enum Cmd {
         #[arg(long, default_value_t = 0.05)]
         sync_tolerance: f64,
     },
+    /// The co-simulated rig as a process on a bus: receives amplifier and drive
+    /// commands, integrates the plant, sends sensor samples (lockstep or real time).
+    Plant(crate::cmd_bus::PlantArgs),
+    /// The controller's loop on a bus, paced by the rig's samples; obeys operator
+    /// commands from its operator node and fires a scenario's steps.
+    Controller(crate::cmd_bus::ControllerArgs),
+    /// Operator commands over the bus from a script (`--exec "levitate; wait levitated"`).
+    Operator(crate::cmd_bus::OperatorArgs),
+    /// Bus utilities: candump logs, playback, bus load, the DBC file.
+    #[command(subcommand)]
+    Bus(crate::cmd_bus::BusCmd),
     /// Real-time factor of the reference drops (expander 10 s from 30 000 rpm, 9 t
     /// motor 19 s braked from 6420 rpm, flywheel rig 10 s from 20 000 rpm), one core,
     /// plant only (no file output).
@@ -193,6 +204,10 @@ pub fn main() -> ExitCode {
             sync_tolerance,
         ),
         Cmd::Bench { rigs, quick } => cmd_bench(&rigs, quick),
+        Cmd::Plant(a) => crate::cmd_bus::cmd_plant(&a),
+        Cmd::Controller(a) => crate::cmd_bus::cmd_controller(&a),
+        Cmd::Operator(a) => crate::cmd_bus::cmd_operator(&a),
+        Cmd::Bus(c) => crate::cmd_bus::cmd_bus(&c),
     };
     match r {
         Ok(()) => ExitCode::SUCCESS,
@@ -337,6 +352,7 @@ fn cmd_sim_closed_loop(
         .map_err(|e| e.to_string())?;
     rec.finish()?;
     println!("{}", cl.summary(end.describe()));
+    println!("frame digest {:016x}", cl.link_digest().0);
     println!("wrote {}", out.display());
     if end == RunEnd::Refused {
         return Err(format!(

@@ -1,4 +1,4 @@
-//! Arbitrary SensorMsg and CommandMsg values (from the fuzzer's bytes: raw f64 bit
+//! Arbitrary SensorMsg, CommandMsg and AmpStatusMsg values (from the fuzzer's bytes: raw f64 bit
 //! patterns, NaN and infinities included, or integers on the signal's LSB grid),
 //! encoded and decoded in both shapes: the decoded values are within half an LSB of
 //! the sent ones, or saturated to the signal's range limit (NaN: 0), integers and
@@ -8,8 +8,8 @@
 
 use libfuzzer_sys::fuzz_target;
 use rig_io::codec::Frames;
-use rig_io::layout::{Signal, COMMAND, SENSOR};
-use rig_io::message::{CommandMsg, SensorMsg};
+use rig_io::layout::{Signal, AMP_STATUS, COMMAND, SENSOR};
+use rig_io::message::{AmpStatusMsg, CommandMsg, SensorMsg};
 use rig_io::{Decoder, Encoder, Message, Shape};
 
 struct Bytes<'a>(&'a [u8], usize);
@@ -100,15 +100,25 @@ fn check_command(a: &CommandMsg, b: &CommandMsg) {
         b.speed_setpoint_rad_s,
     );
     assert_eq!(
-        (a.cycle, a.enable_mask, a.drive_enabled, a.brake_engaged),
-        (b.cycle, b.enable_mask, b.drive_enabled, b.brake_engaged)
+        (a.cycle, a.enable_mask, a.drive_enabled, a.brake_engaged, a.run_end),
+        (b.cycle, b.enable_mask, b.drive_enabled, b.brake_engaged, b.run_end)
+    );
+}
+
+fn check_amp_status(a: &AmpStatusMsg, b: &AmpStatusMsg) {
+    for k in 0..5 {
+        check(sig(&AMP_STATUS, &format!("Measured{k}")), a.measured_a[k], b.measured_a[k]);
+    }
+    assert_eq!(
+        (a.cycle, a.amp_enabled, a.command_timeout, a.rig_stopped),
+        (b.cycle, b.amp_enabled, b.command_timeout, b.rig_stopped)
     );
 }
 
 fuzz_target!(|input: &[u8]| {
     let mut by = Bytes(input, 0);
     let mut msgs = Vec::new();
-    // up to four message pairs, so counters advance too
+    // up to four rounds of the three, so counters advance too
     for _ in 0..(1 + input.len() / 160).min(4) {
         let mut s = SensorMsg {
             cycle: by.u32(),
@@ -130,6 +140,7 @@ fuzz_target!(|input: &[u8]| {
             enable_mask: by.u8(),
             drive_enabled: by.bool(),
             brake_engaged: by.bool(),
+            run_end: by.bool(),
             ..CommandMsg::default()
         };
         for k in 0..5 {
@@ -137,8 +148,19 @@ fuzz_target!(|input: &[u8]| {
         }
         c.brake_torque_n_m = by.value(sig(&COMMAND, "BrakeTorque"));
         c.speed_setpoint_rad_s = by.value(sig(&COMMAND, "SpeedSetpoint"));
+        let mut a = AmpStatusMsg {
+            cycle: by.u32(),
+            amp_enabled: by.u8(),
+            command_timeout: by.bool(),
+            rig_stopped: by.bool(),
+            ..AmpStatusMsg::default()
+        };
+        for k in 0..5 {
+            a.measured_a[k] = by.value(sig(&AMP_STATUS, "Measured0"));
+        }
         msgs.push(Message::Sensor(s));
         msgs.push(Message::Command(c));
+        msgs.push(Message::AmpStatus(a));
     }
     for shape in [Shape::Fd, Shape::Classic] {
         let mut e = Encoder::new(shape);
@@ -156,6 +178,7 @@ fuzz_target!(|input: &[u8]| {
             match (m, got.expect("a whole message")) {
                 (Message::Sensor(a), Message::Sensor(b)) => check_sensor(a, &b),
                 (Message::Command(a), Message::Command(b)) => check_command(a, &b),
+                (Message::AmpStatus(a), Message::AmpStatus(b)) => check_amp_status(a, &b),
                 (a, b) => panic!("sent {a:?}, got {b:?}"),
             }
         }

@@ -9,3 +9,5 @@ pub mod wire;
 pub mod controller_node;
 pub mod plant_node;
 pub mod signals;
+pub mod bus_tools;
+pub mod operator;

@@ -1,0 +1,51 @@
+#!/usr/bin/env bash
+# Fuzz rig-io's decoder, candump parser and codec round trip with cargo-fuzz
+# (libFuzzer), SECONDS per target (default 60):
+#
+#   scripts/fuzz.sh 60
+#
+# Targets (rig-io/fuzz/fuzz_targets): `decode` (arbitrary frames into the decoder of
+# both shapes and arbitrary text into the candump parser: no panic, statistics add
+# up) and `roundtrip` (arbitrary SensorMsg / CommandMsg values encoded and decoded:
+# within half an LSB or saturated). Needs the nightly toolchain; installs cargo-fuzz
+# from crates.io when it is missing. The corpus is kept in rig-io/fuzz/corpus (not
+# committed); a crash leaves its input in rig-io/fuzz/artifacts/<target>/ and fails.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+
+SECS="${1:-60}"
+case "$SECS" in
+  ''|*[!0-9]*) echo "usage: scripts/fuzz.sh SECONDS" >&2; exit 2 ;;
+esac
+
+if ! cargo +nightly --version >/dev/null 2>&1; then
+  echo "scripts/fuzz.sh: the nightly toolchain is needed (rustup toolchain install nightly)" >&2
+  exit 1
+fi
+if ! cargo fuzz --version >/dev/null 2>&1; then
+  echo "installing cargo-fuzz"
+  cargo install --locked cargo-fuzz
+fi
+
+cd rig-io
+status=0
+summary=()
+for target in decode roundtrip; do
+  echo "== cargo fuzz run $target (${SECS} s)"
+  log="$(mktemp)"
+  if cargo +nightly fuzz run "$target" -- -max_total_time="$SECS" -print_final_stats=1 2>&1 | tee "$log" \
+      | grep -E '^#[0-9]+ +(DONE|pulse)|panicked|ERROR|Test unit written|SUMMARY'; then :; fi
+  rc="${PIPESTATUS[0]}"
+  runs="$(grep -oE '^stat::number_of_executed_units: *[0-9]+' "$log" | grep -oE '[0-9]+$' || true)"
+  speed="$(grep -oE '^stat::average_exec_per_sec: *[0-9]+' "$log" | grep -oE '[0-9]+$' || true)"
+  rm -f "$log"
+  if [ "$rc" -ne 0 ]; then
+    summary+=("$target: FAILED (exit $rc) after ${runs:-?} runs; input in rig-io/fuzz/artifacts/$target/")
+    status=1
+  else
+    summary+=("$target: ${runs:-?} runs, ${speed:-?} exec/s, no crash")
+  fi
+done
+echo "== fuzz summary (${SECS} s per target)"
+printf '%s\n' "${summary[@]}"
+exit "$status"

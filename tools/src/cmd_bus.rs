@@ -1,0 +1,433 @@
+//! The bus commands of `amb`: `plant`, `controller`, `operator` and `bus dump|play|load|dbc`.
+
+use crate::closed_loop::{self, Scenario};
+use crate::rig_link::controller_node::{ControllerNode, ControllerOptions};
+use crate::rig_link::operator::{parse_script, Operator};
+use crate::rig_link::plant_node::{PlantClock, PlantNode, PlantOptions};
+use crate::rig_link::{bus_tools, signals};
+use clap::{Args, Subcommand, ValueEnum};
+use plant_model::RigConfig;
+use rig_io::codec::Shape;
+use rig_io::faults::{FaultConfig, FaultyBus};
+use rig_io::load::{self, BusProfile};
+use rig_io::transport::{self, AnyBus};
+use std::path::{Path, PathBuf};
+
+/// Node numbers on the bus (the shm transport tags frames with them).
+pub const PLANT_NODE: u8 = 1;
+pub const CONTROLLER_NODE: u8 = 2;
+pub const DEFAULT_OPERATOR_NODE: u8 = 16;
+
+#[derive(Debug, Clone, Copy, ValueEnum)]
+pub enum ShapeArg {
+    Fd,
+    Classic,
+}
+
+impl From<ShapeArg> for Shape {
+    fn from(s: ShapeArg) -> Shape {
+        match s {
+            ShapeArg::Fd => Shape::Fd,
+            ShapeArg::Classic => Shape::Classic,
+        }
+    }
+}
+
+#[derive(Debug, Clone, Copy, ValueEnum, PartialEq, Eq)]
+pub enum ClockArg {
+    Lockstep,
+    Realtime,
+}
+
+#[derive(Args, Debug)]
+pub struct BusArgs {
+    /// The bus: a SocketCAN interface (`vcan0`), two (`vcan0+vcan1`: rig frames on the
+    /// first, controller frames on the second), or shared memory (`shm:NAME`).
+    #[arg(long, default_value = "shm:amb")]
+    pub bus: String,
+    /// Frame shape: one CAN FD frame per message, or classic 8-byte frames. Default:
+    /// the rig's [bus] shape (CAN FD).
+    #[arg(long, value_enum)]
+    pub shape: Option<ShapeArg>,
+    /// Faults on this node's receive path: a TOML file with seed, loss,
+    /// burst_probability, burst_frames, burst_at_frame, duplicate, corrupt, delay_s,
+    /// jitter_s.
+    #[arg(long, value_name = "FILE")]
+    pub faults: Option<PathBuf>,
+}
+
+#[derive(Args, Debug)]
+pub struct PlantArgs {
+    /// Rig file (configs/rigs/*.toml).
+    pub rig: PathBuf,
+    #[command(flatten)]
+    pub bus: BusArgs,
+    /// Scenario whose start (initial position and speed, seed, drive overrides) and
+    /// duration the plant takes; its steps are the controller's.
+    #[arg(long, value_name = "FILE")]
+    pub scenario: Option<PathBuf>,
+    #[arg(long, value_enum, default_value = "lockstep")]
+    pub clock: ClockArg,
+    /// Simulated time at most, s (default: the scenario's duration, else until the
+    /// controller ends the run or a signal).
+    #[arg(long)]
+    pub duration: Option<f64>,
+    /// Amplifiers switch off after this long without commands (simulated), s.
+    #[arg(long, default_value_t = 0.005)]
+    pub amp_timeout: f64,
+    /// Lockstep: wait this long (wall) for each cycle's command before counting it
+    /// missed, s.
+    #[arg(long, default_value_t = 1.0)]
+    pub lockstep_wait: f64,
+    /// Wait this long (wall) for the controller's first heartbeat, s.
+    #[arg(long, default_value_t = 30.0)]
+    pub wait_controller: f64,
+    /// MCAP of the plant's channels (truth: positions, contact forces, speeds).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Sample rate of --out, Hz (divides the loop rate).
+    #[arg(long, default_value_t = 2000.0)]
+    pub rate: f64,
+    /// Print the summary as JSON.
+    #[arg(long)]
+    pub json: bool,
+}
+
+#[derive(Args, Debug)]
+pub struct ControllerArgs {
+    pub rig: PathBuf,
+    #[command(flatten)]
+    pub bus: BusArgs,
+    /// Scenario whose steps the controller fires (as `amb sim --closed-loop` does).
+    #[arg(long, value_name = "FILE")]
+    pub scenario: Option<PathBuf>,
+    /// The only node whose operator commands are obeyed.
+    #[arg(long, default_value_t = DEFAULT_OPERATOR_NODE)]
+    pub operator_node: u8,
+    /// Exit when the rig falls silent this long (wall), s.
+    #[arg(long, default_value_t = 5.0)]
+    pub rig_silent: f64,
+    /// Exit when no rig sample comes within this long (wall), s.
+    #[arg(long, default_value_t = 60.0)]
+    pub wait_rig: f64,
+    #[arg(long)]
+    pub json: bool,
+}
+
+#[derive(Args, Debug)]
+pub struct OperatorArgs {
+    #[command(flatten)]
+    pub bus: BusArgs,
+    /// Script: `levitate; wait levitated; spin 20000; wait speed 20000; drop all; wait stopped`.
+    #[arg(long)]
+    pub exec: String,
+    /// This node's number (the controller obeys only its configured operator node).
+    #[arg(long, default_value_t = DEFAULT_OPERATOR_NODE)]
+    pub node: u8,
+}
+
+#[derive(Subcommand, Debug)]
+pub enum BusCmd {
+    /// Log every frame on a bus to a candump -L file (`-` = stdout).
+    Dump {
+        #[command(flatten)]
+        bus: BusArgs,
+        #[arg(long, default_value = "-")]
+        out: PathBuf,
+        /// Stop after this long (wall), s.
+        #[arg(long)]
+        duration: Option<f64>,
+        /// Stop after this many frames.
+        #[arg(long)]
+        count: Option<u64>,
+        /// Interface name written in the log (default: the bus name).
+        #[arg(long)]
+        interface: Option<String>,
+    },
+    /// Play a candump -L file onto a bus, paced by its timestamps.
+    Play {
+        file: PathBuf,
+        #[command(flatten)]
+        bus: BusArgs,
+        /// Pace: a factor of the logged time (1 = as logged) or `max`.
+        #[arg(long, default_value = "1")]
+        rate: String,
+    },
+    /// Bus load of the rig's real bus ([bus] in the rig file) at its loop rate.
+    Load { rig: PathBuf },
+    /// Print the DBC file of the protocol (configs/can/amb-hil.dbc).
+    Dbc,
+}
+
+fn load_rig(rig: &Path) -> Result<(RigConfig, String, String), String> {
+    let cfg = RigConfig::load(rig).map_err(|e| e.to_string())?;
+    let text = std::fs::read_to_string(rig).map_err(|e| format!("{}: {e}", rig.display()))?;
+    Ok((cfg, text, rig.display().to_string()))
+}
+
+/// The rig's `[bus]` profile (the default two-channel CAN FD bus when absent).
+pub fn bus_profile(rig: &RigConfig, file: &str) -> Result<BusProfile, String> {
+    let Some(v) = rig.bus.clone() else {
+        return Ok(BusProfile::default());
+    };
+    let mut t = toml::Table::new();
+    t.insert("bus".into(), v);
+    #[derive(serde::Deserialize)]
+    struct Wrap {
+        bus: BusProfile,
+    }
+    serde_path_to_error::deserialize::<_, Wrap>(toml::Value::Table(t))
+        .map(|w| w.bus)
+        .map_err(|e| {
+            let key = e.path().to_string();
+            format!("{file}: {key}: {}", e.into_inner())
+        })
+}
+
+/// Refuse a rig whose real bus cannot carry its loop.
+fn check_load(rig: &RigConfig, file: &str, loop_rate_hz: f64) -> Result<BusProfile, String> {
+    let p = bus_profile(rig, file)?;
+    load::load(&p, loop_rate_hz).map_err(|e| format!("{file}: [bus]: {e}"))?;
+    Ok(p)
+}
+
+fn load_faults(path: &Path) -> Result<FaultConfig, String> {
+    let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
+    let de = toml::Deserializer::parse(&text).map_err(|e| format!("{}: {e}", path.display()))?;
+    let cfg: FaultConfig = serde_path_to_error::deserialize(de)
+        .map_err(|e| {
+            let key = e.path().to_string();
+            format!("{}: {key}: {}", path.display(), e.into_inner())
+        })?;
+    cfg.validate().map_err(|e| format!("{}: {e}", path.display()))?;
+    Ok(cfg)
+}
+
+/// A bus opened by name, with faults on its receive path when asked.
+pub enum NodeBus {
+    Plain(AnyBus),
+    Faulty(Box<FaultyBus<AnyBus>>),
+}
+
+impl rig_io::Bus for NodeBus {
+    fn send(&mut self, f: &rig_io::Frame) -> Result<(), rig_io::BusError> {
+        match self {
+            NodeBus::Plain(b) => b.send(f),
+            NodeBus::Faulty(b) => b.send(f),
+        }
+    }
+    fn recv(
+        &mut self,
+        t: Option<std::time::Duration>,
+    ) -> Result<Option<rig_io::Frame>, rig_io::BusError> {
+        match self {
+            NodeBus::Plain(b) => b.recv(t),
+            NodeBus::Faulty(b) => b.recv(t),
+        }
+    }
+    fn name(&self) -> &str {
+        match self {
+            NodeBus::Plain(b) => b.name(),
+            NodeBus::Faulty(b) => b.name(),
+        }
+    }
+}
+
+fn open(b: &BusArgs, node: u8) -> Result<NodeBus, String> {
+    let bus = transport::open(&b.bus, node).map_err(|e| e.to_string())?;
+    Ok(match &b.faults {
+        Some(p) => NodeBus::Faulty(Box::new(FaultyBus::new(bus, load_faults(p)?)?)),
+        None => NodeBus::Plain(bus),
+    })
+}
+
+fn shape(b: &BusArgs, p: &BusProfile) -> Shape {
+    b.shape.map(Shape::from).unwrap_or(p.shape)
+}
+
+fn scenario_or_default(path: Option<&Path>, rig: &RigConfig) -> Result<Scenario, String> {
+    match path {
+        Some(p) => {
+            let sc = Scenario::load(p).map_err(|e| e.to_string())?;
+            if sc.scenario.rig != rig.rig.name {
+                return Err(format!(
+                    "{}: scenario `{}` is written for rig `{}`, not `{}`",
+                    p.display(),
+                    sc.scenario.name,
+                    sc.scenario.rig,
+                    rig.rig.name
+                ));
+            }
+            Ok(sc)
+        }
+        None => Scenario::from_toml_str(
+            &format!(
+                "[scenario]\nname = \"bus\"\nrig = \"{}\"\nduration_s = 1e9\non_refusal = \"continue\"\n",
+                rig.rig.name
+            ),
+            "(no scenario)",
+        )
+        .map_err(|e| e.to_string()),
+    }
+}
+
+fn print_json<T: serde::Serialize>(v: &T) -> Result<(), String> {
+    println!(
+        "{}",
+        serde_json::to_string_pretty(v).map_err(|e| e.to_string())?
+    );
+    Ok(())
+}
+
+pub fn cmd_plant(a: &PlantArgs) -> Result<(), String> {
+    signals::install();
+    let (rig, text, file) = load_rig(&a.rig)?;
+    let ctrl = closed_loop::controller_config(&rig, &file).map_err(|e| e.to_string())?;
+    let profile = check_load(&rig, &file, ctrl.loop_rate_hz)?;
+    let sc = scenario_or_default(a.scenario.as_deref(), &rig)?;
+    let opts = PlantOptions {
+        clock: match a.clock {
+            ClockArg::Lockstep => PlantClock::Lockstep,
+            ClockArg::Realtime => PlantClock::Realtime,
+        },
+        shape: shape(&a.bus, &profile),
+        duration_s: a.duration.unwrap_or(sc.scenario.duration_s),
+        amp_timeout_s: a.amp_timeout,
+        lockstep_wait_s: a.lockstep_wait,
+        wait_controller_s: a.wait_controller,
+        amp_status_every: profile.amp_status_every,
+        out: a.out.clone(),
+        log_rate_hz: a.rate,
+    };
+    if !(opts.duration_s > 0.0) {
+        return Err("--duration must be positive".into());
+    }
+    let bus = open(&a.bus, PLANT_NODE)?;
+    let node = PlantNode::new(bus, &rig, &ctrl, &sc, &file, &text, opts)?;
+    let s = node.run()?;
+    if a.json {
+        print_json(&s)?;
+    } else {
+        println!(
+            "plant {} on {}: {} cycles, {:.3} s simulated in {:.2} s wall ({:.1}x real time), {} commands missed, amplifier trips at {:?} s; {}; frame digest {}",
+            s.rig,
+            s.bus,
+            s.cycles,
+            s.simulated_s,
+            s.wall_s,
+            s.simulated_s / s.wall_s.max(1e-9),
+            s.missed_commands,
+            s.amp_trips_s,
+            s.end,
+            s.digest
+        );
+    }
+    Ok(())
+}
+
+pub fn cmd_controller(a: &ControllerArgs) -> Result<(), String> {
+    signals::install();
+    let (rig, _text, file) = load_rig(&a.rig)?;
+    let ctrl = closed_loop::controller_config(&rig, &file).map_err(|e| e.to_string())?;
+    let profile = check_load(&rig, &file, ctrl.loop_rate_hz)?;
+    let sc = match &a.scenario {
+        Some(p) => Some(scenario_or_default(Some(p), &rig)?),
+        None => None,
+    };
+    let opts = ControllerOptions {
+        shape: shape(&a.bus, &profile),
+        operator_node: a.operator_node,
+        status_rate_hz: profile.status_rate_hz.min(ctrl.loop_rate_hz),
+        rig_silent_s: a.rig_silent,
+        wait_rig_s: a.wait_rig,
+    };
+    let bus = open(&a.bus, CONTROLLER_NODE)?;
+    let node = ControllerNode::new(bus, &ctrl, sc.as_ref(), opts)?;
+    let s = node.run()?;
+    if a.json {
+        print_json(&s)?;
+    } else {
+        println!(
+            "controller on {}: {} cycles in {:.2} s wall, final state {}, alarms {}, {} operator commands ({} refused), {} samples missed; {}",
+            s.bus,
+            s.cycles,
+            s.wall_s,
+            s.final_state,
+            s.alarms,
+            s.operator_commands,
+            s.operator_refused,
+            s.samples_missed,
+            s.end
+        );
+        for l in &s.steps {
+            println!("  {l}");
+        }
+    }
+    Ok(())
+}
+
+pub fn cmd_operator(a: &OperatorArgs) -> Result<(), String> {
+    signals::install();
+    let steps = parse_script(&a.exec)?;
+    let bus = open(&a.bus, a.node)?;
+    let shape = a.bus.shape.map(Shape::from).unwrap_or_default();
+    let mut op = Operator::new(bus, shape, a.node);
+    op.run(&steps, &mut std::io::stdout())
+}
+
+pub fn cmd_bus(c: &BusCmd) -> Result<(), String> {
+    signals::install();
+    match c {
+        BusCmd::Dump {
+            bus,
+            out,
+            duration,
+            count,
+            interface,
+        } => {
+            let mut b = open(bus, 0x7F)?;
+            let name = interface.clone().unwrap_or_else(|| bus.bus.replace(':', "-"));
+            let n = if out == Path::new("-") {
+                bus_tools::dump(&mut b, &name, &mut std::io::stdout().lock(), *duration, *count)?
+            } else {
+                let f = std::fs::File::create(out)
+                    .map_err(|e| format!("{}: cannot create: {e}", out.display()))?;
+                let mut w = std::io::BufWriter::new(f);
+                bus_tools::dump(&mut b, &name, &mut w, *duration, *count)?
+            };
+            eprintln!("{n} frames logged");
+            Ok(())
+        }
+        BusCmd::Play { file, bus, rate } => {
+            let rate = match rate.as_str() {
+                "max" => None,
+                r => Some(
+                    r.parse::<f64>()
+                        .map_err(|_| format!("--rate `{r}`: a factor (1 = as logged) or `max`"))?,
+                ),
+            };
+            let text = std::fs::read_to_string(file)
+                .map_err(|e| format!("{}: {e}", file.display()))?;
+            let mut b = open(bus, 0x7E)?;
+            let n = bus_tools::play(&mut b, &text, rate).map_err(|e| format!("{}: {e}", file.display()))?;
+            eprintln!("{n} frames sent");
+            Ok(())
+        }
+        BusCmd::Load { rig } => {
+            let (cfg, _, file) = load_rig(rig)?;
+            let ctrl = closed_loop::controller_config(&cfg, &file).map_err(|e| e.to_string())?;
+            let p = bus_profile(&cfg, &file)?;
+            match load::load(&p, ctrl.loop_rate_hz) {
+                Ok(r) => {
+                    print!("{}", r.table());
+                    Ok(())
+                }
+                Err(e) => Err(format!("{file}: [bus]: {e}")),
+            }
+        }
+        BusCmd::Dbc => {
+            print!("{}", rig_io::dbc::generate());
+            Ok(())
+        }
+    }
+}

@@ -1,0 +1,379 @@
+//! An operator node on the bus: sends operator-command frames, waits for the
+//! controller's acknowledgement and watches its status heartbeat. `amb operator
+//! --exec "…"` runs a script of such commands from a third process; the console
+//! (and campaigns) drive the rig the same way.
+//!
+//! Script: commands separated by `;` or new lines —
+//! `arm`, `levitate`, `spin <rpm>`, `drop all|x|y|amb <n>|amb <n> x|amb <n> y`,
+//! `brake [<seconds to rest>]`, `coast`, `estop`, `reset`, `status`,
+//! `wait <state>` (`landed`, `levitating`, `levitated`, `spinning`, `dropped`,
+//! `coast-down`, `e-stop`; `stopped` = landed after a coast-down), `wait speed <rpm>`
+//! (|speed| within 1 % or 10 rpm), each `wait` optionally followed by `within <s>`
+//! (default 120 s, wall), and `sleep <s>`.
+
+use amb_controller::{BearingAxis, DropPattern, OperatorCommand, State};
+use rig_io::codec::{Decoder, Encoder, Frames, Shape};
+use rig_io::convert;
+use rig_io::message::{Message, OperatorAckMsg, StatusMsg};
+use rig_io::Bus;
+use std::time::{Duration, Instant};
+
+const RPM: f64 = std::f64::consts::PI / 30.0;
+
+/// One line of an operator script, parsed.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Step {
+    Command(OperatorCommand),
+    Status,
+    WaitState { state: State, stopped: bool, within_s: f64 },
+    WaitSpeed { rpm: f64, within_s: f64 },
+    Sleep(f64),
+}
+
+fn parse_state(s: &str) -> Option<(State, bool)> {
+    Some(match s {
+        "landed" => (State::Landed, false),
+        "stopped" => (State::Landed, true),
+        "levitating" => (State::Levitating, false),
+        "levitated" => (State::Levitated, false),
+        "spinning" => (State::Spinning, false),
+        "dropped" => (State::Dropped, false),
+        "coast-down" | "coastdown" => (State::CoastDown, false),
+        "e-stop" | "estop" => (State::EStop, false),
+        _ => return None,
+    })
+}
+
+fn num(tok: Option<&&str>, what: &str, cmd: &str) -> Result<f64, String> {
+    let t = tok.ok_or_else(|| format!("`{cmd}`: {what} missing"))?;
+    let v: f64 = t
+        .parse()
+        .map_err(|_| format!("`{cmd}`: {what} `{t}` is not a number"))?;
+    if !v.is_finite() {
+        return Err(format!("`{cmd}`: {what} must be finite"));
+    }
+    Ok(v)
+}
+
+/// Parse a script; the error names the command and what is wrong with it.
+pub fn parse_script(text: &str) -> Result<Vec<Step>, String> {
+    let mut out = Vec::new();
+    for raw in text.split([';', '\n']) {
+        let cmd = raw.trim();
+        if cmd.is_empty() || cmd.starts_with('#') {
+            continue;
+        }
+        let t: Vec<&str> = cmd.split_whitespace().collect();
+        let within = |rest: &[&str]| -> Result<f64, String> {
+            match rest {
+                [] => Ok(120.0),
+                ["within", v] => {
+                    let s = num(Some(v), "time", cmd)?;
+                    if s <= 0.0 {
+                        return Err(format!("`{cmd}`: `within` needs a positive time"));
+                    }
+                    Ok(s)
+                }
+                _ => Err(format!("`{cmd}`: expected `within <seconds>` after the condition")),
+            }
+        };
+        let axis = |s: &str| match s {
+            "x" => Ok(BearingAxis::X),
+            "y" => Ok(BearingAxis::Y),
+            _ => Err(format!("`{cmd}`: axis `{s}` is not x or y")),
+        };
+        let step = match t[0] {
+            "arm" if t.len() == 1 => Step::Command(OperatorCommand::Arm),
+            "levitate" if t.len() == 1 => Step::Command(OperatorCommand::Levitate),
+            "spin" if t.len() == 2 => Step::Command(OperatorCommand::Spin {
+                speed_rad_s: num(t.get(1), "speed (rpm)", cmd)? * RPM,
+            }),
+            "drop" => Step::Command(OperatorCommand::Drop {
+                pattern: match &t[1..] {
+                    [] | ["all"] => DropPattern::AllAxes,
+                    [a @ ("x" | "y")] => DropPattern::OneAxisBothAmbs { axis: axis(a)? },
+                    ["amb", n] => DropPattern::OneAmb {
+                        amb: num(Some(n), "AMB index", cmd)? as usize,
+                    },
+                    ["amb", n, a] => DropPattern::OneAxisOneAmb {
+                        amb: num(Some(n), "AMB index", cmd)? as usize,
+                        axis: axis(a)?,
+                    },
+                    _ => {
+                        return Err(format!(
+                            "`{cmd}`: drop takes all, x, y, amb <n> or amb <n> <x|y>"
+                        ))
+                    }
+                },
+            }),
+            "brake" if t.len() <= 2 => Step::Command(OperatorCommand::Brake {
+                seconds_to_rest: match t.get(1) {
+                    Some(_) => Some(num(t.get(1), "seconds to rest", cmd)?),
+                    None => None,
+                },
+            }),
+            "coast" if t.len() == 1 => Step::Command(OperatorCommand::Coast),
+            "estop" | "e-stop" if t.len() == 1 => Step::Command(OperatorCommand::EStop),
+            "reset" if t.len() == 1 => Step::Command(OperatorCommand::Reset),
+            "status" if t.len() == 1 => Step::Status,
+            "sleep" if t.len() == 2 => {
+                let s = num(t.get(1), "time", cmd)?;
+                if !(0.0..=3600.0).contains(&s) {
+                    return Err(format!("`{cmd}`: sleep between 0 and 3600 s"));
+                }
+                Step::Sleep(s)
+            }
+            "wait" if t.len() >= 2 && t[1] == "speed" => Step::WaitSpeed {
+                rpm: num(t.get(2), "speed (rpm)", cmd)?,
+                within_s: within(t.get(3..).unwrap_or(&[]))?,
+            },
+            "wait" if t.len() >= 2 => {
+                let (state, stopped) = parse_state(t[1]).ok_or_else(|| {
+                    format!("`{cmd}`: unknown state `{}` (landed, levitated, spinning, dropped, coast-down, e-stop, stopped, or speed <rpm>)", t[1])
+                })?;
+                Step::WaitState {
+                    state,
+                    stopped,
+                    within_s: within(&t[2..])?,
+                }
+            }
+            _ => return Err(format!("`{cmd}`: unknown command or wrong number of arguments")),
+        };
+        out.push(step);
+    }
+    Ok(out)
+}
+
+/// What the controller answered.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Answer {
+    pub accepted: bool,
+    pub text: String,
+    pub ack: OperatorAckMsg,
+}
+
+/// An operator node.
+pub struct Operator<B: Bus> {
+    bus: B,
+    enc: Encoder,
+    dec: Decoder,
+    frames: Frames,
+    node: u8,
+    seq: u8,
+    /// The controller's last heartbeat.
+    pub status: Option<StatusMsg>,
+    /// Alarms seen (raised flags, latched, cycle).
+    pub alarms: Vec<rig_io::message::AlarmMsg>,
+    /// Seen a coast-down since the last `wait stopped`.
+    coasted: bool,
+}
+
+impl<B: Bus> Operator<B> {
+    pub fn new(bus: B, shape: Shape, node: u8) -> Operator<B> {
+        Operator {
+            bus,
+            enc: Encoder::new(shape),
+            dec: Decoder::new(shape),
+            frames: Frames::new(),
+            node,
+            seq: 0,
+            status: None,
+            alarms: Vec::new(),
+            coasted: false,
+        }
+    }
+
+    /// Receive for up to `wait`; returns an ack if one for `seq` came.
+    fn pump(&mut self, wait: Duration, seq: Option<u8>) -> Result<Option<OperatorAckMsg>, String> {
+        let Some(f) = self.bus.recv(Some(wait)).map_err(|e| e.to_string())? else {
+            return Ok(None);
+        };
+        match self.dec.decode(&f) {
+            Ok(Some(Message::Status(s))) => {
+                if matches!(
+                    convert::state_from_code(s.state),
+                    Some(State::CoastDown | State::Dropped)
+                ) {
+                    self.coasted = true;
+                }
+                self.status = Some(s);
+            }
+            Ok(Some(Message::Alarm(a))) => self.alarms.push(a),
+            Ok(Some(Message::OperatorAck(a))) if a.dest_node == self.node && Some(a.sequence) == seq => {
+                return Ok(Some(a));
+            }
+            _ => {}
+        }
+        Ok(None)
+    }
+
+    /// Send a command and wait (up to `timeout`) for its acknowledgement.
+    pub fn command(&mut self, c: OperatorCommand, timeout: Duration) -> Result<Answer, String> {
+        self.seq = self.seq.wrapping_add(1);
+        let m = convert::operator_msg(&c, self.node, self.seq);
+        self.enc.encode(&Message::OperatorCommand(m), &mut self.frames);
+        for f in self.frames.iter() {
+            self.bus.send(f).map_err(|e| e.to_string())?;
+        }
+        let deadline = Instant::now() + timeout;
+        while Instant::now() < deadline {
+            let left = deadline.saturating_duration_since(Instant::now());
+            if let Some(a) = self.pump(left.min(Duration::from_millis(50)), Some(self.seq))? {
+                let accepted = a.result == convert::RESULT_ACCEPTED;
+                let text = match a.result {
+                    convert::RESULT_ACCEPTED => "accepted".to_string(),
+                    convert::RESULT_REFUSED => {
+                        format!("refused: {}", convert::reason_text(a.reason, a.value_a, a.value_b))
+                    }
+                    convert::RESULT_NOT_OPERATOR => format!(
+                        "refused: node {} is not the controller's operator node",
+                        self.node
+                    ),
+                    _ => "refused: the controller could not read the command".to_string(),
+                };
+                return Ok(Answer {
+                    accepted,
+                    text,
+                    ack: a,
+                });
+            }
+        }
+        Err(format!(
+            "{c:?}: no answer from the controller on {} within {:.1} s",
+            self.bus.name(),
+            timeout.as_secs_f64()
+        ))
+    }
+
+    /// Wait for a heartbeat that satisfies `ok`.
+    pub fn wait_for(
+        &mut self,
+        within: Duration,
+        mut ok: impl FnMut(&StatusMsg, bool) -> bool,
+    ) -> Result<StatusMsg, String> {
+        let deadline = Instant::now() + within;
+        loop {
+            if let Some(s) = self.status {
+                if ok(&s, self.coasted) {
+                    return Ok(s);
+                }
+            }
+            if Instant::now() >= deadline {
+                return Err(match self.status {
+                    Some(s) => format!(
+                        "timed out after {:.1} s in state {:?} at {:.0} rpm",
+                        within.as_secs_f64(),
+                        convert::state_from_code(s.state),
+                        s.speed_rad_s / RPM
+                    ),
+                    None => format!(
+                        "timed out after {:.1} s: no status from a controller on {}",
+                        within.as_secs_f64(),
+                        self.bus.name()
+                    ),
+                });
+            }
+            self.pump(Duration::from_millis(20), None)?;
+        }
+    }
+
+    /// Run a parsed script, printing one line per step to `log`. Stops at the first
+    /// refusal or timeout (the error says which step).
+    pub fn run(&mut self, steps: &[Step], log: &mut dyn std::io::Write) -> Result<(), String> {
+        for (i, s) in steps.iter().enumerate() {
+            let line = match s {
+                Step::Command(c) => {
+                    let a = self.command(*c, Duration::from_secs(5))?;
+                    let l = format!("{c:?}: {}", a.text);
+                    if !a.accepted {
+                        let _ = writeln!(log, "[{i}] {l}");
+                        return Err(format!("step {i}: {l}"));
+                    }
+                    if matches!(c, OperatorCommand::Drop { .. }) {
+                        self.coasted = true;
+                    }
+                    l
+                }
+                Step::Status => {
+                    let st = self.wait_for(Duration::from_secs(2), |_, _| true)?;
+                    format!(
+                        "status: {:?}{}, {:.0} rpm, alarms {}, drops {}",
+                        convert::state_from_code(st.state),
+                        if st.armed { " (armed)" } else { "" },
+                        st.speed_rad_s / RPM,
+                        amb_controller::AlarmFlags(st.alarms),
+                        st.drop_counter
+                    )
+                }
+                Step::WaitState {
+                    state,
+                    stopped,
+                    within_s,
+                } => {
+                    let want = convert::state_code(*state);
+                    // `stopped`: landed after this script's drop or a coast-down.
+                    let stopped = *stopped;
+                    let st = self
+                        .wait_for(Duration::from_secs_f64(*within_s), |s, coasted| {
+                            s.state == want && (!stopped || coasted)
+                        })
+                        .map_err(|e| format!("step {i}: wait {state:?}: {e}"))?;
+                    if stopped {
+                        self.coasted = false;
+                    }
+                    format!("reached {:?} at {:.0} rpm", state, st.speed_rad_s / RPM)
+                }
+                Step::WaitSpeed { rpm, within_s } => {
+                    let target = rpm * RPM;
+                    let tol = (0.01 * target.abs()).max(10.0 * RPM);
+                    let st = self
+                        .wait_for(Duration::from_secs_f64(*within_s), |s, _| {
+                            (s.speed_rad_s.abs() - target.abs()).abs() <= tol
+                        })
+                        .map_err(|e| format!("step {i}: wait speed {rpm}: {e}"))?;
+                    format!("speed {:.0} rpm", st.speed_rad_s / RPM)
+                }
+                Step::Sleep(s) => {
+                    let end = Instant::now() + Duration::from_secs_f64(*s);
+                    while Instant::now() < end {
+                        self.pump(Duration::from_millis(20), None)?;
+                    }
+                    format!("slept {s} s")
+                }
+            };
+            let _ = writeln!(log, "[{i}] {line}");
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn scripts_parse_and_errors_name_the_command() {
+        let s = parse_script("arm; levitate; wait levitated within 5; spin 20000; wait speed 20000; drop amb 1 x; brake 10; wait stopped").unwrap();
+        assert_eq!(s.len(), 8);
+        assert_eq!(
+            s[5],
+            Step::Command(OperatorCommand::Drop {
+                pattern: DropPattern::OneAxisOneAmb {
+                    amb: 1,
+                    axis: BearingAxis::X
+                }
+            })
+        );
+        for (bad, word) in [
+            ("spin", "spin"),
+            ("spin fast", "fast"),
+            ("drop amb 0 z", "axis `z`"),
+            ("wait floating", "floating"),
+            ("wait landed within -1", "positive"),
+            ("fly", "unknown command"),
+        ] {
+            let e = parse_script(bad).unwrap_err();
+            assert!(e.contains(word), "{bad}: {e}");
+        }
+    }
+}
