@@ -34,7 +34,7 @@ for target in decode roundtrip; do
   echo "== cargo fuzz run $target (${SECS} s)"
   log="$(mktemp)"
   if cargo +nightly fuzz run "$target" -- -max_total_time="$SECS" -print_final_stats=1 2>&1 | tee "$log" \
-      | grep -E '^#[0-9]+ +(DONE|pulse)|panicked|ERROR|Test unit written|SUMMARY'; then :; fi
+      | grep -E '^#[0-9]+[[:space:]]+(DONE|pulse)|panicked|ERROR|Test unit written|SUMMARY'; then :; fi
   rc="${PIPESTATUS[0]}"
   runs="$(grep -oE '^stat::number_of_executed_units: *[0-9]+' "$log" | grep -oE '[0-9]+$' || true)"
   speed="$(grep -oE '^stat::average_exec_per_sec: *[0-9]+' "$log" | grep -oE '[0-9]+$' || true)"

@@ -365,7 +365,12 @@ pub const AMP_STATUS: MessageLayout = MessageLayout {
             0,
             "commands stopped: amplifiers switched off",
         ),
-        flag("RigStopped", 1, 1, "co-simulation only: the plant has stopped"),
+        flag(
+            "RigStopped",
+            1,
+            1,
+            "co-simulation only: the plant has stopped",
+        ),
         int(
             "Cycle",
             2,

@@ -95,7 +95,7 @@ fn command(i: u32) -> Case {
         cycle: 0xFFFF_FFFF - i,
         current_a,
         enable_mask: 0b1_1111 >> i,
-        drive_enabled: i % 2 == 0,
+        drive_enabled: i.is_multiple_of(2),
         brake_engaged: i % 2 == 1,
         brake_torque_n_m: 12.5 * f + 0.01,
         speed_setpoint_rad_s: -1047.2 * (f + 0.5),

@@ -146,12 +146,10 @@ fn random_frames(r: &mut Rng, encoders: &mut [Encoder; 2], ids: &[u32], out: &mu
             let mut f = *f;
             match r.next_u64() % 16 {
                 0 => continue,
-                1 => {
-                    if !f.is_empty() {
-                        let n = f.len();
-                        let b = (r.next_u64() % n as u64) as usize;
-                        f.data_mut()[b] ^= 1 << (r.next_u64() % 8);
-                    }
+                1 if !f.is_empty() => {
+                    let n = f.len();
+                    let b = (r.next_u64() % n as u64) as usize;
+                    f.data_mut()[b] ^= 1 << (r.next_u64() % 8);
                 }
                 2 => out.push(f),
                 _ => {}
@@ -169,7 +167,7 @@ fn random_frames(r: &mut Rng, encoders: &mut [Encoder; 2], ids: &[u32], out: &mu
     } else {
         (r.next_u64() & 0xFFF) as u32
     };
-    let len = if r.next_u64() % 4 == 0 {
+    let len = if r.next_u64().is_multiple_of(4) {
         (r.next_u64() % 70) as usize
     } else if fd {
         pick(r, &FD_LENGTHS)
@@ -219,7 +217,10 @@ fn random_line(r: &mut Rng, f: Option<&Frame>) -> String {
             // non-ASCII and multi-byte text in the middle
             let at = (r.next_u64() % (s.len() as u64 + 1)) as usize;
             let at = (0..=at).rev().find(|&i| s.is_char_boundary(i)).unwrap_or(0);
-            s.insert_str(at, pick(r, &["é", "€", "\u{1F600}", "##", "#", "\0", "(", ")"]));
+            s.insert_str(
+                at,
+                pick(r, &["é", "€", "\u{1F600}", "##", "#", "\0", "(", ")"]),
+            );
         }
         _ => {
             s = (0..r.next_u64() % 60)
@@ -232,7 +233,7 @@ fn random_line(r: &mut Rng, f: Option<&Frame>) -> String {
 
 #[test]
 fn decoder_never_panics_and_counts_add_up() {
-    let mut r = Rng::new(0x5EED_0F_D0_C0DE);
+    let mut r = Rng::new(0x5EED_0FD0_C0DE);
     let mut ids = Vec::new();
     for m in MESSAGES {
         ids.push(m.fd_id);
@@ -252,7 +253,7 @@ fn decoder_never_panics_and_counts_add_up() {
             for k in 0..2 {
                 feed(&mut decoders[k], &mut tally[k], f);
             }
-            if r.next_u64() % 5_000 == 0 {
+            if r.next_u64().is_multiple_of(5_000) {
                 decoders[(r.next_u64() & 1) as usize].reset_counters();
             }
         }
@@ -293,12 +294,16 @@ fn candump_parser_never_panics() {
     let mut ok = 0;
     let mut log = String::new();
     for n in 0..LINES {
-        let f = if r.next_u64() % 4 == 0 {
+        let f = if r.next_u64().is_multiple_of(4) {
             None
         } else {
             let id = (r.next_u64() & 0x7FF) as u32;
             let fd = r.next_u64() & 1 == 1;
-            let len = if fd { pick(&mut r, &FD_LENGTHS) } else { (r.next_u64() % 9) as usize };
+            let len = if fd {
+                pick(&mut r, &FD_LENGTHS)
+            } else {
+                (r.next_u64() % 9) as usize
+            };
             let data: Vec<u8> = (0..len).map(|_| r.next_u64() as u8).collect();
             Frame::new(id, false, fd, &data).ok()
         };
@@ -320,7 +325,9 @@ fn candump_parser_never_panics() {
     assert!(ok > LINES / 10, "{ok}");
     // lossy UTF-8 of random bytes
     for _ in 0..2_000 {
-        let bytes: Vec<u8> = (0..r.next_u64() % 200).map(|_| r.next_u64() as u8).collect();
+        let bytes: Vec<u8> = (0..r.next_u64() % 200)
+            .map(|_| r.next_u64() as u8)
+            .collect();
         let _ = parse_log(&String::from_utf8_lossy(&bytes));
     }
 }

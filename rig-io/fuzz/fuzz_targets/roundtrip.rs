@@ -5,6 +5,7 @@
 //! flags exact, and nothing panics.
 
 #![no_main]
+#![allow(clippy::needless_range_loop)] // parallel arrays of values and signal names
 
 use libfuzzer_sys::fuzz_target;
 use rig_io::codec::Frames;
@@ -78,36 +79,76 @@ fn check_sensor(a: &SensorMsg, b: &SensorMsg) {
     let names = [["Radial0X", "Radial0Y"], ["Radial1X", "Radial1Y"]];
     for j in 0..2 {
         for k in 0..2 {
-            check(sig(&SENSOR, names[j][k]), a.radial_m[j][k], b.radial_m[j][k]);
+            check(
+                sig(&SENSOR, names[j][k]),
+                a.radial_m[j][k],
+                b.radial_m[j][k],
+            );
         }
     }
     check(sig(&SENSOR, "Axial"), a.axial_m, b.axial_m);
     check(sig(&SENSOR, "Speed"), a.speed_rad_s, b.speed_rad_s);
     assert_eq!(
-        (a.cycle, a.radial_valid, a.axial_valid, a.speed_valid, a.amp_enabled),
-        (b.cycle, b.radial_valid, b.axial_valid, b.speed_valid, b.amp_enabled)
+        (
+            a.cycle,
+            a.radial_valid,
+            a.axial_valid,
+            a.speed_valid,
+            a.amp_enabled
+        ),
+        (
+            b.cycle,
+            b.radial_valid,
+            b.axial_valid,
+            b.speed_valid,
+            b.amp_enabled
+        )
     );
 }
 
 fn check_command(a: &CommandMsg, b: &CommandMsg) {
     for k in 0..5 {
-        check(sig(&COMMAND, &format!("Current{k}")), a.current_a[k], b.current_a[k]);
+        check(
+            sig(&COMMAND, &format!("Current{k}")),
+            a.current_a[k],
+            b.current_a[k],
+        );
     }
-    check(sig(&COMMAND, "BrakeTorque"), a.brake_torque_n_m, b.brake_torque_n_m);
+    check(
+        sig(&COMMAND, "BrakeTorque"),
+        a.brake_torque_n_m,
+        b.brake_torque_n_m,
+    );
     check(
         sig(&COMMAND, "SpeedSetpoint"),
         a.speed_setpoint_rad_s,
         b.speed_setpoint_rad_s,
     );
     assert_eq!(
-        (a.cycle, a.enable_mask, a.drive_enabled, a.brake_engaged, a.run_end),
-        (b.cycle, b.enable_mask, b.drive_enabled, b.brake_engaged, b.run_end)
+        (
+            a.cycle,
+            a.enable_mask,
+            a.drive_enabled,
+            a.brake_engaged,
+            a.run_end
+        ),
+        (
+            b.cycle,
+            b.enable_mask,
+            b.drive_enabled,
+            b.brake_engaged,
+            b.run_end
+        )
     );
 }
 
 fn check_amp_status(a: &AmpStatusMsg, b: &AmpStatusMsg) {
     for k in 0..5 {
-        check(sig(&AMP_STATUS, &format!("Measured{k}")), a.measured_a[k], b.measured_a[k]);
+        check(
+            sig(&AMP_STATUS, &format!("Measured{k}")),
+            a.measured_a[k],
+            b.measured_a[k],
+        );
     }
     assert_eq!(
         (a.cycle, a.amp_enabled, a.command_timeout, a.rig_stopped),
