@@ -13,6 +13,9 @@ use crate::frame::{Frame, MAX_DATA};
 use crate::layout::{self, MessageLayout, CLASSIC_HEADER, CLASSIC_PART, FD_HEADER};
 use crate::message::{kind_of, Message, KINDS};
 
+/// Payload bytes of an operator command (kept per node for repetition checks).
+const OPERATOR_PAYLOAD: usize = layout::OPERATOR_COMMAND.payload_len;
+
 /// Most classic parts of one message.
 pub const MAX_PARTS: usize = 6;
 
@@ -155,7 +158,7 @@ struct Assembly {
 pub struct Decoder {
     shape: Shape,
     last: [Option<u8>; KINDS],
-    last_operator: [Option<u8>; 256],
+    last_operator: [Option<(u8, [u8; OPERATOR_PAYLOAD])>; 256],
     assembly: [Option<Assembly>; KINDS],
     pub stats: RxStats,
 }
@@ -298,11 +301,22 @@ impl Decoder {
         ctr: u8,
         modulo: u16,
     ) -> Result<(), DecodeError> {
-        let slot = if l.fd_id == layout::OPERATOR_COMMAND.fd_id {
-            &mut self.last_operator[payload.first().copied().unwrap_or(0) as usize]
-        } else {
-            &mut self.last[kind]
-        };
+        if l.fd_id == layout::OPERATOR_COMMAND.fd_id {
+            // Operator commands are events from nodes that come and go: a restarted
+            // console starts its counter afresh. A frame is a repetition only if its
+            // counter *and* its payload are the last ones from that node; counter gaps
+            // are not losses (a node sends only when the operator acts).
+            let node = payload.first().copied().unwrap_or(0) as usize;
+            let mut p = [0u8; OPERATOR_PAYLOAD];
+            let n = payload.len().min(OPERATOR_PAYLOAD);
+            p[..n].copy_from_slice(&payload[..n]);
+            if self.last_operator[node] == Some((ctr, p)) {
+                return Err(DecodeError::Repeated(l.fd_id));
+            }
+            self.last_operator[node] = Some((ctr, p));
+            return Ok(());
+        }
+        let slot = &mut self.last[kind];
         if let Some(prev) = *slot {
             let delta = (ctr as u16 + modulo - prev as u16) % modulo;
             if delta == 0 {

@@ -184,9 +184,17 @@ pub fn bus_profile(rig: &RigConfig, file: &str) -> Result<BusProfile, String> {
         })
 }
 
-/// Refuse a rig whose real bus cannot carry its loop.
-fn check_load(rig: &RigConfig, file: &str, loop_rate_hz: f64) -> Result<BusProfile, String> {
-    let p = bus_profile(rig, file)?;
+/// Refuse a rig whose real bus (with the frame shape asked for) cannot carry its loop.
+fn check_load(
+    rig: &RigConfig,
+    file: &str,
+    loop_rate_hz: f64,
+    shape: Option<ShapeArg>,
+) -> Result<BusProfile, String> {
+    let mut p = bus_profile(rig, file)?;
+    if let Some(s) = shape {
+        p.shape = s.into();
+    }
     load::load(&p, loop_rate_hz).map_err(|e| format!("{file}: [bus]: {e}"))?;
     Ok(p)
 }
@@ -194,12 +202,12 @@ fn check_load(rig: &RigConfig, file: &str, loop_rate_hz: f64) -> Result<BusProfi
 fn load_faults(path: &Path) -> Result<FaultConfig, String> {
     let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
     let de = toml::Deserializer::parse(&text).map_err(|e| format!("{}: {e}", path.display()))?;
-    let cfg: FaultConfig = serde_path_to_error::deserialize(de)
-        .map_err(|e| {
-            let key = e.path().to_string();
-            format!("{}: {key}: {}", path.display(), e.into_inner())
-        })?;
-    cfg.validate().map_err(|e| format!("{}: {e}", path.display()))?;
+    let cfg: FaultConfig = serde_path_to_error::deserialize(de).map_err(|e| {
+        let key = e.path().to_string();
+        format!("{}: {key}: {}", path.display(), e.into_inner())
+    })?;
+    cfg.validate()
+        .map_err(|e| format!("{}: {e}", path.display()))?;
     Ok(cfg)
 }
 
@@ -283,7 +291,7 @@ pub fn cmd_plant(a: &PlantArgs) -> Result<(), String> {
     signals::install();
     let (rig, text, file) = load_rig(&a.rig)?;
     let ctrl = closed_loop::controller_config(&rig, &file).map_err(|e| e.to_string())?;
-    let profile = check_load(&rig, &file, ctrl.loop_rate_hz)?;
+    let profile = check_load(&rig, &file, ctrl.loop_rate_hz, a.bus.shape)?;
     let sc = scenario_or_default(a.scenario.as_deref(), &rig)?;
     let opts = PlantOptions {
         clock: match a.clock {
@@ -329,7 +337,7 @@ pub fn cmd_controller(a: &ControllerArgs) -> Result<(), String> {
     signals::install();
     let (rig, _text, file) = load_rig(&a.rig)?;
     let ctrl = closed_loop::controller_config(&rig, &file).map_err(|e| e.to_string())?;
-    let profile = check_load(&rig, &file, ctrl.loop_rate_hz)?;
+    let profile = check_load(&rig, &file, ctrl.loop_rate_hz, a.bus.shape)?;
     let sc = match &a.scenario {
         Some(p) => Some(scenario_or_default(Some(p), &rig)?),
         None => None,
@@ -386,9 +394,17 @@ pub fn cmd_bus(c: &BusCmd) -> Result<(), String> {
             interface,
         } => {
             let mut b = open(bus, 0x7F)?;
-            let name = interface.clone().unwrap_or_else(|| bus.bus.replace(':', "-"));
+            let name = interface
+                .clone()
+                .unwrap_or_else(|| bus.bus.replace(':', "-"));
             let n = if out == Path::new("-") {
-                bus_tools::dump(&mut b, &name, &mut std::io::stdout().lock(), *duration, *count)?
+                bus_tools::dump(
+                    &mut b,
+                    &name,
+                    &mut std::io::stdout().lock(),
+                    *duration,
+                    *count,
+                )?
             } else {
                 let f = std::fs::File::create(out)
                     .map_err(|e| format!("{}: cannot create: {e}", out.display()))?;
@@ -406,10 +422,11 @@ pub fn cmd_bus(c: &BusCmd) -> Result<(), String> {
                         .map_err(|_| format!("--rate `{r}`: a factor (1 = as logged) or `max`"))?,
                 ),
             };
-            let text = std::fs::read_to_string(file)
-                .map_err(|e| format!("{}: {e}", file.display()))?;
+            let text =
+                std::fs::read_to_string(file).map_err(|e| format!("{}: {e}", file.display()))?;
             let mut b = open(bus, 0x7E)?;
-            let n = bus_tools::play(&mut b, &text, rate).map_err(|e| format!("{}: {e}", file.display()))?;
+            let n = bus_tools::play(&mut b, &text, rate)
+                .map_err(|e| format!("{}: {e}", file.display()))?;
             eprintln!("{n} frames sent");
             Ok(())
         }

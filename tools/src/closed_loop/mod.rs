@@ -23,8 +23,7 @@ pub mod wiring;
 pub use record::{RecordInfo, Recorder};
 pub use run::{
     apply_overrides, build_plant, check_stability, controller_config, event_text, log_decimation,
-    run_scenario, ClosedLoop,
-    ClosedLoopError, Note, Observer, RunEnd,
+    run_scenario, ClosedLoop, ClosedLoopError, Note, Observer, RunEnd,
 };
 pub use scenario::Scenario;
 pub use summary::ScenarioSummary;

@@ -236,7 +236,12 @@ impl<B: Bus> ControllerNode<B> {
                     let mut run_end = false;
                     if let Some(script) = &mut self.script {
                         if script
-                            .apply(&mut self.controller, sample.time_s, &mut self.notes, &mut self.steps)
+                            .apply(
+                                &mut self.controller,
+                                sample.time_s,
+                                &mut self.notes,
+                                &mut self.steps,
+                            )
                             .is_some()
                         {
                             run_end = true;
@@ -280,7 +285,9 @@ impl<B: Bus> ControllerNode<B> {
                         self.send_status(speed)?;
                     }
                     for n in self.notes.drain(..) {
-                        self.summary.steps.push(format!("{:.4} s {}: {}", n.t_s, n.kind, n.text));
+                        self.summary
+                            .steps
+                            .push(format!("{:.4} s {}: {}", n.t_s, n.kind, n.text));
                     }
                     if run_end {
                         end = "scenario ended".into();

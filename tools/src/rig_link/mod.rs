@@ -5,9 +5,9 @@
 //! |---|---|
 //! | [`wire`] | plant output ↔ wire messages, the in-process codec link, the frame digest |
 
-pub mod wire;
+pub mod bus_tools;
 pub mod controller_node;
+pub mod operator;
 pub mod plant_node;
 pub mod signals;
-pub mod bus_tools;
-pub mod operator;
+pub mod wire;

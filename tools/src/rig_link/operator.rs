@@ -25,8 +25,15 @@ const RPM: f64 = std::f64::consts::PI / 30.0;
 pub enum Step {
     Command(OperatorCommand),
     Status,
-    WaitState { state: State, stopped: bool, within_s: f64 },
-    WaitSpeed { rpm: f64, within_s: f64 },
+    WaitState {
+        state: State,
+        stopped: bool,
+        within_s: f64,
+    },
+    WaitSpeed {
+        rpm: f64,
+        within_s: f64,
+    },
     Sleep(f64),
 }
 
@@ -74,7 +81,9 @@ pub fn parse_script(text: &str) -> Result<Vec<Step>, String> {
                     }
                     Ok(s)
                 }
-                _ => Err(format!("`{cmd}`: expected `within <seconds>` after the condition")),
+                _ => Err(format!(
+                    "`{cmd}`: expected `within <seconds>` after the condition"
+                )),
             }
         };
         let axis = |s: &str| match s {
@@ -137,7 +146,11 @@ pub fn parse_script(text: &str) -> Result<Vec<Step>, String> {
                     within_s: within(&t[2..])?,
                 }
             }
-            _ => return Err(format!("`{cmd}`: unknown command or wrong number of arguments")),
+            _ => {
+                return Err(format!(
+                    "`{cmd}`: unknown command or wrong number of arguments"
+                ))
+            }
         };
         out.push(step);
     }
@@ -170,13 +183,17 @@ pub struct Operator<B: Bus> {
 
 impl<B: Bus> Operator<B> {
     pub fn new(bus: B, shape: Shape, node: u8) -> Operator<B> {
+        // A session's sequence numbers start where the process id puts them, so that a
+        // new console is unlikely to repeat the previous one's last frame exactly (the
+        // controller drops a frame whose counter and payload both repeat).
+        let seq = (std::process::id() % 251) as u8;
         Operator {
             bus,
             enc: Encoder::new(shape),
             dec: Decoder::new(shape),
             frames: Frames::new(),
             node,
-            seq: 0,
+            seq,
             status: None,
             alarms: Vec::new(),
             coasted: false,
@@ -199,7 +216,9 @@ impl<B: Bus> Operator<B> {
                 self.status = Some(s);
             }
             Ok(Some(Message::Alarm(a))) => self.alarms.push(a),
-            Ok(Some(Message::OperatorAck(a))) if a.dest_node == self.node && Some(a.sequence) == seq => {
+            Ok(Some(Message::OperatorAck(a)))
+                if a.dest_node == self.node && Some(a.sequence) == seq =>
+            {
                 return Ok(Some(a));
             }
             _ => {}
@@ -209,9 +228,15 @@ impl<B: Bus> Operator<B> {
 
     /// Send a command and wait (up to `timeout`) for its acknowledgement.
     pub fn command(&mut self, c: OperatorCommand, timeout: Duration) -> Result<Answer, String> {
+        if self.status.is_none() {
+            // A frame sent before the controller listens is lost: wait for its heartbeat.
+            self.wait_for(timeout, |_, _| true)
+                .map_err(|e| format!("{c:?}: {e}"))?;
+        }
         self.seq = self.seq.wrapping_add(1);
         let m = convert::operator_msg(&c, self.node, self.seq);
-        self.enc.encode(&Message::OperatorCommand(m), &mut self.frames);
+        self.enc
+            .encode(&Message::OperatorCommand(m), &mut self.frames);
         for f in self.frames.iter() {
             self.bus.send(f).map_err(|e| e.to_string())?;
         }
@@ -223,7 +248,10 @@ impl<B: Bus> Operator<B> {
                 let text = match a.result {
                     convert::RESULT_ACCEPTED => "accepted".to_string(),
                     convert::RESULT_REFUSED => {
-                        format!("refused: {}", convert::reason_text(a.reason, a.value_a, a.value_b))
+                        format!(
+                            "refused: {}",
+                            convert::reason_text(a.reason, a.value_a, a.value_b)
+                        )
                     }
                     convert::RESULT_NOT_OPERATOR => format!(
                         "refused: node {} is not the controller's operator node",

@@ -116,6 +116,8 @@ pub struct PlantNode<B: Bus> {
     cycle: u32,
     since_command_s: f64,
     tripped: bool,
+    /// Cycle of the last command applied.
+    last_applied: Option<u32>,
     summary: PlantSummary,
     log: Option<(FileLog, u32)>,
     latency: amb_controller::runtime::Histogram,
@@ -157,7 +159,11 @@ impl<B: Bus> PlantNode<B> {
                     rig: &rig.rig.name,
                     config_path: rig_path,
                     config_text: rig_text,
-                    bearings: plant.bearings().iter().map(BearingInfo::from_plant).collect(),
+                    bearings: plant
+                        .bearings()
+                        .iter()
+                        .map(BearingInfo::from_plant)
+                        .collect(),
                     sensor_names: rig.sensors.iter().map(|s| s.name.clone()).collect(),
                     extra,
                 };
@@ -201,6 +207,7 @@ impl<B: Bus> PlantNode<B> {
             cycle: 0,
             since_command_s: 0.0,
             tripped: false,
+            last_applied: None,
             summary,
             log,
             latency: amb_controller::runtime::Histogram::new(),
@@ -271,14 +278,31 @@ impl<B: Bus> PlantNode<B> {
             self.digest.frame(f);
         }
         match r {
-            Ok(Some(Message::Command(m))) if m.cycle == self.cycle => {
-                wire::apply_command(&self.wiring, &m, &mut self.input);
-                if self.tripped {
-                    self.tripped = false;
+            Ok(Some(Message::Command(m))) => {
+                // Lockstep: exactly this cycle's answer. Real time: the newest command,
+                // whichever sample it answers (an amplifier applies what arrives; a late
+                // answer is still the freshest one).
+                let fresh = match self.opts.clock {
+                    PlantClock::Lockstep => m.cycle == self.cycle,
+                    PlantClock::Realtime => {
+                        let behind = self.cycle.wrapping_sub(m.cycle);
+                        behind < 1 << 30
+                            && self
+                                .last_applied
+                                .is_none_or(|l| m.cycle.wrapping_sub(l).wrapping_sub(1) < 1 << 30)
+                    }
+                };
+                if !fresh {
+                    return None;
                 }
+                self.last_applied = Some(m.cycle);
+                wire::apply_command(&self.wiring, &m, &mut self.input);
+                self.tripped = false;
                 self.since_command_s = 0.0;
-                let ns = received.saturating_duration_since(sent).as_nanos() as u64;
-                self.latency.record(ns);
+                if m.cycle == self.cycle {
+                    let ns = received.saturating_duration_since(sent).as_nanos() as u64;
+                    self.latency.record(ns);
+                }
                 Some(m.run_end)
             }
             _ => None,
