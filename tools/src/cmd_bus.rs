@@ -157,6 +157,24 @@ pub enum BusCmd {
     Load { rig: PathBuf },
     /// Print the DBC file of the protocol (configs/can/amb-hil.dbc).
     Dbc,
+    /// Lockstep cycles per second of the bus itself (sample → command round trips
+    /// through the codec, no plant), against a child `amb bus echo`.
+    Bench {
+        #[command(flatten)]
+        bus: BusArgs,
+        #[arg(long, default_value_t = 100_000)]
+        cycles: u64,
+        #[arg(long)]
+        json: bool,
+    },
+    /// The controller side of `amb bus bench` (answers every sample).
+    #[command(hide = true)]
+    Echo {
+        #[command(flatten)]
+        bus: BusArgs,
+        #[arg(long)]
+        cycles: u64,
+    },
 }
 
 fn load_rig(rig: &Path) -> Result<(RigConfig, String, String), String> {
@@ -307,7 +325,7 @@ pub fn cmd_plant(a: &PlantArgs) -> Result<(), String> {
         out: a.out.clone(),
         log_rate_hz: a.rate,
     };
-    if !(opts.duration_s > 0.0) {
+    if opts.duration_s.is_nan() || opts.duration_s <= 0.0 {
         return Err("--duration must be positive".into());
     }
     let bus = open(&a.bus, PLANT_NODE)?;
@@ -444,6 +462,42 @@ pub fn cmd_bus(c: &BusCmd) -> Result<(), String> {
         }
         BusCmd::Dbc => {
             print!("{}", rig_io::dbc::generate());
+            Ok(())
+        }
+        BusCmd::Echo { bus, cycles } => {
+            crate::rig_link::bench::echo(open(bus, CONTROLLER_NODE)?, *cycles)
+        }
+        BusCmd::Bench { bus, cycles, json } => {
+            let exe = std::env::current_exe().map_err(|e| format!("own executable: {e}"))?;
+            let mut child = std::process::Command::new(exe)
+                .args([
+                    "bus",
+                    "echo",
+                    "--bus",
+                    &bus.bus,
+                    "--cycles",
+                    &cycles.to_string(),
+                ])
+                .spawn()
+                .map_err(|e| format!("cannot start the echo process: {e}"))?;
+            let r = crate::rig_link::bench::run(open(bus, PLANT_NODE)?, *cycles);
+            let _ = child.wait();
+            let r = r?;
+            if *json {
+                print_json(&r)?;
+            } else {
+                println!(
+                    "{}: {} lockstep cycles in {:.3} s = {:.0} cycles/s; round trip p50 {:.1} µs, p99 {:.1} µs, max {:.1} µs; {} timed out",
+                    r.bus,
+                    r.cycles,
+                    r.wall_s,
+                    r.cycles_per_s,
+                    r.round_trip_ns[0] as f64 / 1e3,
+                    r.round_trip_ns[1] as f64 / 1e3,
+                    r.round_trip_ns[2] as f64 / 1e3,
+                    r.timed_out
+                );
+            }
             Ok(())
         }
     }

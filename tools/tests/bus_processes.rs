@@ -11,8 +11,12 @@ use std::process::{Child, Command, Output, Stdio};
 use std::sync::atomic::{AtomicU32, Ordering};
 use std::time::{Duration, Instant};
 
+/// The repository (AMB_ROOT overrides it: the vcan guest runs this binary elsewhere).
 fn root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
+    match std::env::var_os("AMB_ROOT") {
+        Some(r) => PathBuf::from(r),
+        None => Path::new(env!("CARGO_MANIFEST_DIR")).join(".."),
+    }
 }
 
 fn rig() -> PathBuf {
@@ -31,8 +35,12 @@ fn serial() -> std::sync::MutexGuard<'static, ()> {
     ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner())
 }
 
-/// A bus name of this test alone.
+/// A bus name of this test alone: shared memory, or the CAN interfaces in
+/// AMB_TEST_CAN (`vcan0+vcan1`; the tests run one at a time, so they can share them).
 fn bus() -> String {
+    if let Ok(can) = std::env::var("AMB_TEST_CAN") {
+        return can;
+    }
     static N: AtomicU32 = AtomicU32::new(0);
     format!(
         "shm:t{}-{}",
@@ -42,7 +50,10 @@ fn bus() -> String {
 }
 
 fn amb(args: &[&str]) -> Command {
-    let mut c = Command::new(env!("CARGO_BIN_EXE_amb"));
+    let exe = std::env::var_os("AMB_BIN")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| PathBuf::from(env!("CARGO_BIN_EXE_amb")));
+    let mut c = Command::new(exe);
     c.args(args)
         .current_dir(root())
         .stdout(Stdio::piped())

@@ -139,6 +139,10 @@ impl Bus for CanBus {
 
     fn recv(&mut self, timeout: Option<Duration>) -> Result<Option<Frame>, BusError> {
         let deadline = timeout.map(|t| Instant::now() + t);
+        // Poll the non-blocking sockets (spin, then yield) before sleeping in poll(2):
+        // a lockstep answer comes within microseconds, and a wake-up from poll costs
+        // far more than that (hundreds of µs in an emulated guest).
+        let mut spins = 0u32;
         loop {
             if let Some(f) = self.try_read()? {
                 return Ok(Some(f));
@@ -149,6 +153,15 @@ impl Bus for CanBus {
             let now = Instant::now();
             if now >= d {
                 return Ok(None);
+            }
+            spins = spins.saturating_add(1);
+            if spins < 64 {
+                std::hint::spin_loop();
+                continue;
+            }
+            if spins < 4000 {
+                std::thread::yield_now();
+                continue;
             }
             let ms = (d - now).as_micros().div_ceil(1000).min(i32::MAX as u128) as i32;
             let mut fds: [libc::pollfd; 2] = [libc::pollfd {

@@ -5,6 +5,7 @@
 //! |---|---|
 //! | [`wire`] | plant output ↔ wire messages, the in-process codec link, the frame digest |
 
+pub mod bench;
 pub mod bus_tools;
 pub mod controller_node;
 pub mod operator;

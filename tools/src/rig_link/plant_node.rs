@@ -138,7 +138,7 @@ impl<B: Bus> PlantNode<B> {
         let wiring = Wiring::new(rig, ctrl).map_err(|e| format!("{rig_path}: {e}"))?;
         let (cfg, _notes) = apply_overrides(rig, scenario);
         let (plant, seed) = build_plant(&cfg, scenario).map_err(|e| e.to_string())?;
-        if !(opts.amp_timeout_s > 0.0) {
+        if opts.amp_timeout_s.is_nan() || opts.amp_timeout_s <= 0.0 {
             return Err("--amp-timeout must be positive".into());
         }
         if opts.amp_status_every == 0 {

@@ -1,0 +1,72 @@
+#!/usr/bin/env bash
+# The bus on real SocketCAN: boots a QEMU guest with vcan (scripts/vcan-guest.sh; the
+# host kernel has no CAN) and runs there, with statically linked binaries:
+#   1. `amb plant` + `amb controller` in lockstep on vcan0+vcan1 with the short
+#      expander scenario, candump -L logging both channels, and the in-process loop of
+#      the same binary on the same machine (the host then checks that the frame digests
+#      agree, and decodes the candump logs with Python cantools against
+#      configs/can/amb-hil.dbc);
+#   2. the lockstep bus tests of tools/tests/bus_processes.rs on vcan0+vcan1;
+#   3. candump/canplayer interop both ways: `amb bus play` of a candump log captured by
+#      candump, and canplayer of the same log captured by `amb bus dump`;
+#   4. `amb bus bench` on vcan0 (lockstep cycles per second; a benchmark, not a test).
+# Results land in OUT (default target/vcan-out); tools/tests/vcan_guest.rs asserts on
+# them. On a host whose kernel has vcan, run the same tests natively instead:
+#   sudo modprobe vcan; sudo ip link add vcan0 type vcan; sudo ip link add vcan1 type vcan
+#   sudo ip link set vcan0 up; sudo ip link set vcan1 up
+#   AMB_TEST_CAN=vcan0+vcan1 cargo test --release -p amb-tools --test bus_processes -- --test-threads 1
+set -euo pipefail
+cd "$(dirname "$0")/.."
+OUT=${1:-target/vcan-out}
+TRIPLE=x86_64-unknown-linux-gnu
+export CARGO_TARGET_DIR=${CARGO_TARGET_DIR_STATIC:-target/static}
+export RUSTFLAGS='-C target-feature=+crt-static'
+cargo build --release --target $TRIPLE -p amb-tools --bin amb
+TESTBIN=$(cargo test --release --target $TRIPLE -p amb-tools --test bus_processes --no-run \
+  --message-format=json 2>/dev/null |
+  python3 -c 'import sys, json
+for l in sys.stdin:
+    m = json.loads(l)
+    if m.get("reason") == "compiler-artifact" and m.get("executable") and m["target"]["name"] == "bus_processes":
+        print(m["executable"])')
+unset RUSTFLAGS CARGO_TARGET_DIR
+AMB=target/static/$TRIPLE/release/amb
+rm -rf "$OUT"; mkdir -p "$OUT"
+STAGE=$(mktemp -d)
+trap 'rm -rf "$STAGE"' EXIT
+mkdir -p "$STAGE/tests"
+cp -r configs "$STAGE/configs"
+cp -r tests/fixtures "$STAGE/tests/fixtures"
+cp "$TESTBIN" "$STAGE/bus_processes"
+scripts/vcan-guest.sh --out "$OUT" --timeout "${VCAN_TIMEOUT:-600}" --bin "$AMB" --bin "$STAGE/bus_processes" \
+  --file "$STAGE/configs" --file "$STAGE/tests" -- '
+export AMB_ROOT=/work AMB_BIN=/bin/amb
+SC=tests/fixtures/expander-bus-short.toml
+RIG=configs/rigs/expander.toml
+candump -L vcan0 > out/candump-vcan0.log & CD0=$!
+candump -L vcan1 > out/candump-vcan1.log & CD1=$!
+sleep 0.5
+amb controller $RIG --bus vcan0+vcan1 --scenario $SC --json > out/ctrl.json 2> out/ctrl.err & CT=$!
+amb plant $RIG --bus vcan0+vcan1 --scenario $SC --json > out/plant.json 2> out/plant.err
+wait $CT
+sleep 0.5
+kill $CD0 $CD1
+# The in-process loop on this machine (libm may differ between CPUs, so compare here).
+amb sim $RIG --closed-loop --scenario $SC --out /tmp/inproc.mcap | sed -n "s/^frame digest //p" > out/guest-digest.txt
+echo "digest run done"
+AMB_TEST_CAN=vcan0+vcan1 bus_processes --test-threads 1 lockstep levitation corrupted burst > out/tests.txt 2>&1
+echo "tests rc=$?" >> out/tests.txt
+# candump/canplayer interop
+head -n 3000 out/candump-vcan0.log > out/short.log
+candump -L vcan1 > out/played-by-amb.log & P=$!
+sleep 0.5
+amb bus play out/short.log --bus vcan1 --rate 1
+sleep 0.5
+kill $P
+amb bus dump --bus vcan1 --count 3000 --duration 60 --out out/dumped-by-amb.log & D=$!
+sleep 0.5
+canplayer -I out/short.log vcan1=vcan0
+wait $D
+amb bus bench --bus vcan0 --cycles 30000 --json > out/bench-vcan.json
+echo guest done
+'

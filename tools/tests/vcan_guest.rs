@@ -1,0 +1,143 @@
+//! The bus on SocketCAN (vcan): `scripts/vcan-tests.sh` boots a QEMU guest whose
+//! kernel has CAN (the host's has not), runs the plant, the controller, the lockstep
+//! bus tests, candump and canplayer there, and brings the results back; this test
+//! asserts on them. AMB_VCAN_OUT names a folder of results already made (CI runs the
+//! script once before the tests); without it the test runs the script itself.
+
+use rig_io::candump;
+use rig_io::codec::{layout_of, Decoder, Shape};
+use rig_io::layout;
+use serde_json::Value;
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+fn root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
+}
+
+fn results() -> PathBuf {
+    if let Some(d) = std::env::var_os("AMB_VCAN_OUT") {
+        return PathBuf::from(d);
+    }
+    let out = root().join("target/vcan-out");
+    let st = Command::new(root().join("scripts/vcan-tests.sh"))
+        .arg(&out)
+        .current_dir(root())
+        .status()
+        .expect("run scripts/vcan-tests.sh");
+    assert!(st.success(), "scripts/vcan-tests.sh failed: {st}");
+    out
+}
+
+fn read(dir: &Path, name: &str) -> String {
+    std::fs::read_to_string(dir.join(name))
+        .unwrap_or_else(|e| panic!("{}: {e} (see guest.log there)", dir.join(name).display()))
+}
+
+fn json(dir: &Path, name: &str) -> Value {
+    serde_json::from_str(&read(dir, name)).unwrap_or_else(|e| panic!("{name}: {e}"))
+}
+
+#[test]
+fn plant_and_controller_on_vcan() {
+    let dir = results();
+
+    // 1. Lockstep over vcan0+vcan1 gives the frames of the in-process loop.
+    let p = json(&dir, "plant.json");
+    let c = json(&dir, "ctrl.json");
+    let inproc = read(&dir, "guest-digest.txt").trim().to_string();
+    assert_eq!(inproc.len(), 16, "no in-process digest");
+    assert_eq!(p["digest"].as_str(), Some(inproc.as_str()), "plant {p}");
+    assert_eq!(p["missed_commands"], 0);
+    assert_eq!(p["end"], "the controller ended the run");
+    assert_eq!(c["end"], "scenario ended");
+    assert_eq!(p["bus"], "vcan0+vcan1");
+
+    // 2. The lockstep bus tests, run on vcan inside the guest.
+    let t = read(&dir, "tests.txt");
+    assert!(t.contains("test result: ok. 4 passed"), "{t}");
+
+    // The channels carry what the profile says: rig frames on vcan0, the rest on vcan1.
+    let cycles = p["cycles"].as_u64().unwrap() as usize;
+    for (name, rig_side) in [("candump-vcan0.log", true), ("candump-vcan1.log", false)] {
+        let log = candump::parse_log(&read(&dir, name)).unwrap_or_else(|e| panic!("{name}: {e}"));
+        let mut dec = Decoder::new(Shape::Fd);
+        let mut sensors = 0;
+        let mut commands = 0;
+        for l in &log {
+            let lay = layout_of(l.frame.id).expect("a protocol id");
+            assert_eq!(
+                lay.sender == layout::Sender::Rig,
+                rig_side,
+                "{name}: {:?}",
+                l.frame
+            );
+            assert!(
+                dec.decode(&l.frame).is_ok(),
+                "{name}: refused {:?}",
+                l.frame
+            );
+            sensors += (lay.fd_id == layout::SENSOR.fd_id) as usize;
+            commands += (lay.fd_id == layout::COMMAND.fd_id) as usize;
+        }
+        // candump may lose frames under load (vcan-vm.md); most must be there.
+        let n = if rig_side { sensors } else { commands };
+        assert!(
+            n * 10 >= cycles * 9,
+            "{name}: {n} of {cycles} cycles logged"
+        );
+        assert_eq!(dec.stats.crc_errors, 0);
+    }
+
+    // 3. cantools decodes the captured frames against the committed DBC and agrees
+    //    with our CRCs.
+    let out = Command::new("python3")
+        .arg(root().join("tests/python/decode_candump.py"))
+        .arg(root().join("configs/can/amb-hil.dbc"))
+        .arg(dir.join("short.log"))
+        .output()
+        .expect("python3");
+    assert!(
+        out.status.success(),
+        "decode_candump.py (pip install cantools): {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let lines: Vec<Value> = String::from_utf8_lossy(&out.stdout)
+        .lines()
+        .map(|l| serde_json::from_str(l).expect("json line"))
+        .collect();
+    assert_eq!(lines.len(), 3000);
+    let short = candump::parse_log(&read(&dir, "short.log")).unwrap();
+    let mut dec = Decoder::new(Shape::Fd);
+    for (l, f) in lines.iter().zip(&short) {
+        assert!(l.get("error").is_none(), "{l}");
+        assert_eq!(l["crc_ok"], true, "{l}");
+        // Spot check: the sample's cycle as cantools reads it is ours.
+        if let Ok(Some(rig_io::Message::Sensor(m))) = dec.decode(&f.frame) {
+            assert_eq!(l["signals"]["Cycle"].as_f64(), Some(m.cycle as f64), "{l}");
+            let x = l["signals"]["Radial0X"].as_f64().unwrap();
+            assert!(
+                (x - m.radial_m[0][0]).abs() <= 0.5 * layout::POSITION_LSB_M,
+                "{l}"
+            );
+        }
+    }
+
+    // 4. candump/canplayer interop: `amb bus play` of a candump log, captured by
+    //    candump, and canplayer of the same log, captured by `amb bus dump`: the same
+    //    frames in the same order; `amb bus play --rate 1` keeps the logged pacing.
+    for name in ["played-by-amb.log", "dumped-by-amb.log"] {
+        let got = candump::parse_log(&read(&dir, name)).unwrap_or_else(|e| panic!("{name}: {e}"));
+        assert_eq!(got.len(), short.len(), "{name}");
+        for (a, b) in got.iter().zip(&short) {
+            assert_eq!(a.frame, b.frame, "{name}");
+        }
+    }
+    let span = |v: &[candump::LogLine]| v[v.len() - 1].time_s - v[0].time_s;
+    let played = candump::parse_log(&read(&dir, "played-by-amb.log")).unwrap();
+    let (a, b) = (span(&played), span(&short));
+    assert!(
+        (a - b).abs() <= 0.1 * b + 0.05,
+        "paced {a:.3} s for a {b:.3} s log"
+    );
+}
