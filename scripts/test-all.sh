@@ -45,10 +45,21 @@ for comp in rustfmt clippy; do
   fi
 done
 
+# iceoryx2 (the shared-memory bus) keeps its state in /dev/shm/iox2_* and
+# /tmp/iceoryx2; remove what the tests leave there, also when a test fails.
+clean_shm() { rm -rf /dev/shm/iox2_* /tmp/iceoryx2 2>/dev/null || true; }
+trap clean_shm EXIT
+
 echo "== cargo fmt --check"
 cargo fmt --all -- --check
 echo "== cargo clippy -D warnings"
 cargo clippy --workspace --all-targets --release -- -D warnings
+(cd rig-io/fuzz && cargo clippy --release -- -D warnings)
+echo "== vcan in a QEMU guest (the host kernel has no CAN): scripts/vcan-tests.sh"
+VCAN_OUT="$PWD/target/vcan-out"
+./scripts/vcan-tests.sh "$VCAN_OUT"
 echo "== cargo test (release: the physics tests integrate real drops)"
-cargo test --workspace --release
+AMB_VCAN_OUT="$VCAN_OUT" cargo test --workspace --release
+echo "== fuzz the frame decoder and the candump reader (${AMB_FUZZ_SECONDS:-60} s per target)"
+./scripts/fuzz.sh "${AMB_FUZZ_SECONDS:-60}"
 echo "all tests passed"

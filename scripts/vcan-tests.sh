@@ -6,7 +6,8 @@
 #      the same binary on the same machine (the host then checks that the frame digests
 #      agree, and decodes the candump logs with Python cantools against
 #      configs/can/amb-hil.dbc);
-#   2. the lockstep bus tests of tools/tests/bus_processes.rs on vcan0+vcan1;
+#   2. the lockstep bus tests of tools/tests/bus_processes.rs on vcan0+vcan1, and the
+#      controller loop's no-allocation test on SocketCAN;
 #   3. candump/canplayer interop both ways: `amb bus play` of a candump log captured by
 #      candump, and canplayer of the same log captured by `amb bus dump`;
 #   4. `amb bus bench` on vcan0 (lockstep cycles per second; a benchmark, not a test).
@@ -22,13 +23,16 @@ TRIPLE=x86_64-unknown-linux-gnu
 export CARGO_TARGET_DIR=${CARGO_TARGET_DIR_STATIC:-target/static}
 export RUSTFLAGS='-C target-feature=+crt-static'
 cargo build --release --target $TRIPLE -p amb-tools --bin amb
-TESTBIN=$(cargo test --release --target $TRIPLE -p amb-tools --test bus_processes --no-run \
-  --message-format=json 2>/dev/null |
-  python3 -c 'import sys, json
+testbin() {
+  cargo test --release --target $TRIPLE -p amb-tools --test "$1" --no-run --message-format=json 2>/dev/null |
+    python3 -c 'import sys, json
 for l in sys.stdin:
     m = json.loads(l)
-    if m.get("reason") == "compiler-artifact" and m.get("executable") and m["target"]["name"] == "bus_processes":
-        print(m["executable"])')
+    if m.get("reason") == "compiler-artifact" and m.get("executable") and m["target"]["name"] == sys.argv[1]:
+        print(m["executable"])' "$1"
+}
+TESTBIN=$(testbin bus_processes)
+NOALLOC=$(testbin controller_node_no_alloc)
 unset RUSTFLAGS CARGO_TARGET_DIR
 AMB=target/static/$TRIPLE/release/amb
 rm -rf "$OUT"; mkdir -p "$OUT"
@@ -38,7 +42,8 @@ mkdir -p "$STAGE/tests"
 cp -r configs "$STAGE/configs"
 cp -r tests/fixtures "$STAGE/tests/fixtures"
 cp "$TESTBIN" "$STAGE/bus_processes"
-scripts/vcan-guest.sh --out "$OUT" --timeout "${VCAN_TIMEOUT:-600}" --bin "$AMB" --bin "$STAGE/bus_processes" \
+cp "$NOALLOC" "$STAGE/controller_node_no_alloc"
+scripts/vcan-guest.sh --out "$OUT" --timeout "${VCAN_TIMEOUT:-600}" --bin "$AMB" --bin "$STAGE/bus_processes" --bin "$STAGE/controller_node_no_alloc" \
   --file "$STAGE/configs" --file "$STAGE/tests" -- '
 export AMB_ROOT=/work AMB_BIN=/bin/amb
 SC=tests/fixtures/expander-bus-short.toml
@@ -56,6 +61,8 @@ amb sim $RIG --closed-loop --scenario $SC --out /tmp/inproc.mcap | sed -n "s/^fr
 echo "digest run done"
 AMB_TEST_CAN=vcan0+vcan1 bus_processes --test-threads 1 lockstep levitation corrupted burst > out/tests.txt 2>&1
 echo "tests rc=$?" >> out/tests.txt
+AMB_TEST_CAN=vcan0+vcan1 controller_node_no_alloc > out/no-alloc.txt 2>&1
+echo "no-alloc rc=$?" >> out/no-alloc.txt
 # candump/canplayer interop
 head -n 3000 out/candump-vcan0.log > out/short.log
 candump -L vcan1 > out/played-by-amb.log & P=$!

@@ -89,6 +89,12 @@ pub struct ControllerNode<B: Bus> {
     steps: Vec<StepRecord>,
     summary: ControllerSummary,
     compute: amb_controller::runtime::Histogram,
+    wall: Instant,
+    last_sample: Instant,
+    last_beat: Instant,
+    started: bool,
+    speed: f64,
+    sample: SensorSample,
 }
 
 impl<B: Bus> ControllerNode<B> {
@@ -138,6 +144,12 @@ impl<B: Bus> ControllerNode<B> {
             steps: Vec::with_capacity(64),
             summary,
             compute: amb_controller::runtime::Histogram::new(),
+            wall: Instant::now(),
+            last_sample: Instant::now(),
+            last_beat: Instant::now() - Duration::from_secs(1),
+            started: false,
+            speed: 0.0,
+            sample: SensorSample::new(0, 0.0),
         })
     }
 
@@ -178,132 +190,130 @@ impl<B: Bus> ControllerNode<B> {
         self.send(&Message::OperatorAck(ack))
     }
 
-    /// Run until the rig stops, the scenario ends, the rig falls silent or a signal.
-    pub fn run(mut self) -> Result<ControllerSummary, String> {
-        let wall = Instant::now();
-        let mut last_sample = Instant::now();
-        let mut last_beat = Instant::now() - Duration::from_secs(1);
-        let mut started = false;
-        let mut speed = 0.0;
-        let mut sample = SensorSample::new(0, 0.0);
-        let end;
-        loop {
-            if signals::stop_requested() {
-                end = "terminated by a signal".to_string();
-                break;
+    /// Handle what arrives within one receive (at most 50 ms): `Some(reason)` when the
+    /// run is over. Exposed so that a test can watch single cycles.
+    pub fn poll(&mut self) -> Result<Option<String>, String> {
+        if signals::stop_requested() {
+            return Ok(Some("terminated by a signal".into()));
+        }
+        let wait = if self.started {
+            Duration::from_millis(50)
+        } else {
+            Duration::from_millis(10)
+        };
+        let f = self.bus.recv(Some(wait)).map_err(|e| e.to_string())?;
+        let Some(f) = f else {
+            if !self.started {
+                if self.last_beat.elapsed() >= Duration::from_millis(10) {
+                    self.send_status(0.0)?;
+                    self.last_beat = Instant::now();
+                }
+                if self.wall.elapsed().as_secs_f64() > self.opts.wait_rig_s {
+                    return Ok(Some(format!(
+                        "no rig sample within {} s",
+                        self.opts.wait_rig_s
+                    )));
+                }
+            } else if self.last_sample.elapsed().as_secs_f64() > self.opts.rig_silent_s {
+                return Ok(Some(format!(
+                    "the rig fell silent for {} s",
+                    self.opts.rig_silent_s
+                )));
             }
-            let wait = if started {
-                Duration::from_millis(50)
-            } else {
-                Duration::from_millis(10)
-            };
-            let f = self.bus.recv(Some(wait)).map_err(|e| e.to_string())?;
-            let Some(f) = f else {
-                if !started {
-                    if last_beat.elapsed() >= Duration::from_millis(10) {
-                        self.send_status(0.0)?;
-                        last_beat = Instant::now();
-                    }
-                    if wall.elapsed().as_secs_f64() > self.opts.wait_rig_s {
-                        end = format!("no rig sample within {} s", self.opts.wait_rig_s);
-                        break;
-                    }
-                } else if last_sample.elapsed().as_secs_f64() > self.opts.rig_silent_s {
-                    end = format!("the rig fell silent for {} s", self.opts.rig_silent_s);
-                    break;
+            return Ok(None);
+        };
+        let msg = match self.dec.decode(&f) {
+            Ok(Some(m)) => m,
+            _ => return Ok(None),
+        };
+        match msg {
+            Message::OperatorCommand(m) => self.operator(&m, self.speed)?,
+            Message::AmpStatus(a) if a.rig_stopped => return Ok(Some("the rig stopped".into())),
+            Message::Sensor(m) => return self.cycle(&m),
+            _ => {}
+        }
+        Ok(None)
+    }
+
+    /// One control cycle for sample `m`.
+    fn cycle(&mut self, m: &rig_io::message::SensorMsg) -> Result<Option<String>, String> {
+        self.started = true;
+        self.last_sample = Instant::now();
+        let c = self.cycles.extend(m.cycle);
+        convert::sample_from_msg(m, cycle_time_s(c, self.loop_rate_hz), &mut self.sample);
+        self.speed = self.sample.speed_rad_s;
+        let mut run_end = false;
+        if let Some(script) = &mut self.script {
+            if script
+                .apply(
+                    &mut self.controller,
+                    self.sample.time_s,
+                    &mut self.notes,
+                    &mut self.steps,
+                )
+                .is_some()
+            {
+                run_end = true;
+            }
+        }
+        let t0 = amb_controller::runtime::monotonic_ns();
+        let cmd = self.controller.step(&self.sample);
+        self.compute
+            .record(amb_controller::runtime::monotonic_ns().saturating_sub(t0));
+        let mut cm = convert::command_msg(cmd);
+        cm.run_end = run_end;
+        let mut raised = 0u8;
+        for e in cmd.events.events.iter() {
+            match *e {
+                Event::AlarmRaised { alarm } => raised |= alarm.0,
+                Event::DropTriggered { .. } => {
+                    self.drop_counter = self.drop_counter.wrapping_add(1)
                 }
-                continue;
-            };
-            let msg = match self.dec.decode(&f) {
-                Ok(Some(m)) => m,
-                _ => continue,
-            };
-            match msg {
-                Message::OperatorCommand(m) => self.operator(&m, speed)?,
-                Message::AmpStatus(a) if a.rig_stopped => {
-                    end = "the rig stopped".into();
-                    break;
-                }
-                Message::Sensor(m) => {
-                    if !started {
-                        // The heartbeats before the rig started do not count.
-                        started = true;
-                    }
-                    last_sample = Instant::now();
-                    let c = self.cycles.extend(m.cycle);
-                    convert::sample_from_msg(&m, cycle_time_s(c, self.loop_rate_hz), &mut sample);
-                    speed = sample.speed_rad_s;
-                    let mut run_end = false;
-                    if let Some(script) = &mut self.script {
-                        if script
-                            .apply(
-                                &mut self.controller,
-                                sample.time_s,
-                                &mut self.notes,
-                                &mut self.steps,
-                            )
-                            .is_some()
-                        {
-                            run_end = true;
-                        }
-                    }
-                    let t0 = amb_controller::runtime::monotonic_ns();
-                    let cmd = self.controller.step(&sample);
-                    self.compute
-                        .record(amb_controller::runtime::monotonic_ns().saturating_sub(t0));
-                    let mut cm = convert::command_msg(cmd);
-                    cm.run_end = run_end;
-                    let mut raised = 0u8;
-                    for e in cmd.events.events.iter() {
-                        match *e {
-                            Event::AlarmRaised { alarm } => raised |= alarm.0,
-                            Event::DropTriggered { .. } => {
-                                self.drop_counter = self.drop_counter.wrapping_add(1)
-                            }
-                            Event::SamplesMissed { count } => {
-                                self.summary.samples_missed += count as u64
-                            }
-                            _ => {}
-                        }
-                    }
-                    let alarm = AlarmMsg {
-                        raised,
-                        latched: cmd.alarms.0,
-                        cycle: cmd.cycle,
-                        state: convert::state_code(cmd.state),
-                    };
-                    if let Some(script) = &mut self.script {
-                        script.advance(self.controller.last_command(), speed);
-                    }
-                    self.send(&Message::Command(cm))?;
-                    if raised != 0 {
-                        self.send(&Message::Alarm(alarm))?;
-                    }
-                    self.summary.cycles += 1;
-                    self.summary.last_cycle = c;
-                    if c.is_multiple_of(self.status_every) {
-                        self.send_status(speed)?;
-                    }
-                    for n in self.notes.drain(..) {
-                        self.summary
-                            .steps
-                            .push(format!("{:.4} s {}: {}", n.t_s, n.kind, n.text));
-                    }
-                    if run_end {
-                        end = "scenario ended".into();
-                        break;
-                    }
-                }
+                Event::SamplesMissed { count } => self.summary.samples_missed += count as u64,
                 _ => {}
             }
         }
+        let alarm = AlarmMsg {
+            raised,
+            latched: cmd.alarms.0,
+            cycle: cmd.cycle,
+            state: convert::state_code(cmd.state),
+        };
+        if let Some(script) = &mut self.script {
+            script.advance(self.controller.last_command(), self.speed);
+        }
+        self.send(&Message::Command(cm))?;
+        if raised != 0 {
+            self.send(&Message::Alarm(alarm))?;
+        }
+        self.summary.cycles += 1;
+        self.summary.last_cycle = c;
+        if c.is_multiple_of(self.status_every) {
+            self.send_status(self.speed)?;
+        }
+        for n in self.notes.drain(..) {
+            self.summary
+                .steps
+                .push(format!("{:.4} s {}: {}", n.t_s, n.kind, n.text));
+        }
+        Ok(run_end.then(|| "scenario ended".to_string()))
+    }
+
+    /// Run until the rig stops, the scenario ends, the rig falls silent or a signal.
+    pub fn run(mut self) -> Result<ControllerSummary, String> {
+        self.wall = Instant::now();
+        let end = loop {
+            if let Some(e) = self.poll()? {
+                break e;
+            }
+        };
         // A final heartbeat with the end state.
-        self.send_status(speed)?;
+        self.send_status(self.speed)?;
         let st = self.dec.stats;
         let q = |p: f64| self.compute.percentile(p).unwrap_or(0);
         let mut s = self.summary.clone();
         s.compute_ns = [q(50.0), q(99.0), self.compute.max().unwrap_or(0)];
-        s.wall_s = wall.elapsed().as_secs_f64();
+        s.wall_s = self.wall.elapsed().as_secs_f64();
         s.final_state = format!("{:?}", self.controller.state());
         s.alarms = format!("{}", self.controller.last_command().alarms);
         s.rx_accepted = st.accepted;
@@ -312,6 +322,11 @@ impl<B: Bus> ControllerNode<B> {
         s.rx_repeated = st.repeated;
         s.end = end;
         Ok(s)
+    }
+
+    /// Control cycles so far.
+    pub fn cycles(&self) -> u64 {
+        self.summary.cycles
     }
 
     pub fn state(&self) -> State {
