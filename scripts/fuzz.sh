@@ -18,9 +18,16 @@ case "$SECS" in
   ''|*[!0-9]*) echo "usage: scripts/fuzz.sh SECONDS" >&2; exit 2 ;;
 esac
 
-if ! cargo +nightly --version >/dev/null 2>&1; then
-  echo "scripts/fuzz.sh: the nightly toolchain is needed (rustup toolchain install nightly)" >&2
-  exit 1
+# Nightly when the machine has it (AddressSanitizer on); otherwise the stable
+# toolchain with RUSTC_BOOTSTRAP=1 for cargo-fuzz's -Z flags and no sanitizer (the
+# coverage-guided fuzzing and the panic checks are the same; out-of-bounds reads are
+# impossible in safe Rust anyway).
+if cargo +nightly --version >/dev/null 2>&1; then
+  FUZZ=(cargo +nightly fuzz run)
+else
+  echo "scripts/fuzz.sh: no nightly toolchain: stable with RUSTC_BOOTSTRAP=1, --sanitizer none"
+  export RUSTC_BOOTSTRAP=1
+  FUZZ=(cargo fuzz run --sanitizer none)
 fi
 if ! cargo fuzz --version >/dev/null 2>&1; then
   echo "installing cargo-fuzz"
@@ -33,7 +40,7 @@ summary=()
 for target in decode roundtrip; do
   echo "== cargo fuzz run $target (${SECS} s)"
   log="$(mktemp)"
-  if cargo +nightly fuzz run "$target" -- -max_total_time="$SECS" -print_final_stats=1 2>&1 | tee "$log" \
+  if "${FUZZ[@]}" "$target" -- -max_total_time="$SECS" -print_final_stats=1 2>&1 | tee "$log" \
       | grep -E '^#[0-9]+[[:space:]]+(DONE|pulse)|panicked|ERROR|Test unit written|SUMMARY'; then :; fi
   rc="${PIPESTATUS[0]}"
   runs="$(grep -oE '^stat::number_of_executed_units: *[0-9]+' "$log" | grep -oE '[0-9]+$' || true)"

@@ -383,13 +383,23 @@ impl<B: Bus> PlantNode<B> {
                     }
                 }
                 PlantClock::Realtime => {
-                    let next = timer.next_deadline();
+                    // Until the next deadline, and at least a quarter period after the
+                    // sample even when this cycle started late (the controller answers
+                    // in microseconds; a plant that is behind the clock must not miss
+                    // every answer while it catches up).
+                    let sent_ns = amb_controller::runtime::monotonic_ns();
+                    let end_ns = timer
+                        .next_deadline()
+                        .at_ns
+                        .max(sent_ns + timer.period_ns() / 4);
                     loop {
                         let now_ns = amb_controller::runtime::monotonic_ns();
-                        if now_ns >= next.at_ns {
+                        if now_ns >= end_ns
+                            || (got.is_some() && now_ns >= timer.next_deadline().at_ns)
+                        {
                             break;
                         }
-                        let wait = Duration::from_nanos(next.at_ns - now_ns);
+                        let wait = Duration::from_nanos(end_ns - now_ns);
                         match self.bus.recv(Some(wait)).map_err(|e| e.to_string())? {
                             Some(f) => {
                                 if let Some(e) = self.handle(&f, Instant::now(), sent) {
