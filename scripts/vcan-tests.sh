@@ -7,7 +7,7 @@
 #      agree, and decodes the candump logs with Python cantools against
 #      configs/can/amb-hil.dbc);
 #   2. the lockstep bus tests of tools/tests/bus_processes.rs on vcan0+vcan1, and the
-#      controller loop's no-allocation test on SocketCAN;
+#      controller loop's no-allocation test and the tokio async receiver on SocketCAN;
 #   3. candump/canplayer interop both ways: `amb bus play` of a candump log captured by
 #      candump, and canplayer of the same log captured by `amb bus dump`;
 #   4. `amb bus bench` on vcan0 (lockstep cycles per second; a benchmark, not a test).
@@ -23,16 +23,17 @@ TRIPLE=x86_64-unknown-linux-gnu
 export CARGO_TARGET_DIR=${CARGO_TARGET_DIR_STATIC:-target/static}
 export RUSTFLAGS='-C target-feature=+crt-static'
 cargo build --release --target $TRIPLE -p amb-tools --bin amb
-testbin() {
-  cargo test --release --target $TRIPLE -p amb-tools --test "$1" --no-run --message-format=json 2>/dev/null |
+testbin() {  # PACKAGE TEST
+  cargo test --release --target $TRIPLE -p "$1" --test "$2" --no-run --message-format=json 2>/dev/null |
     python3 -c 'import sys, json
 for l in sys.stdin:
     m = json.loads(l)
     if m.get("reason") == "compiler-artifact" and m.get("executable") and m["target"]["name"] == sys.argv[1]:
-        print(m["executable"])' "$1"
+        print(m["executable"])' "$2"
 }
-TESTBIN=$(testbin bus_processes)
-NOALLOC=$(testbin controller_node_no_alloc)
+TESTBIN=$(testbin amb-tools bus_processes)
+NOALLOC=$(testbin amb-tools controller_node_no_alloc)
+ASYNC=$(testbin rig-io async_bus)
 unset RUSTFLAGS CARGO_TARGET_DIR
 AMB=target/static/$TRIPLE/release/amb
 rm -rf "$OUT"; mkdir -p "$OUT"
@@ -43,7 +44,9 @@ cp -r configs "$STAGE/configs"
 cp -r tests/fixtures "$STAGE/tests/fixtures"
 cp "$TESTBIN" "$STAGE/bus_processes"
 cp "$NOALLOC" "$STAGE/controller_node_no_alloc"
+cp "$ASYNC" "$STAGE/async_bus"
 scripts/vcan-guest.sh --out "$OUT" --timeout "${VCAN_TIMEOUT:-600}" --bin "$AMB" --bin "$STAGE/bus_processes" --bin "$STAGE/controller_node_no_alloc" \
+  --bin "$STAGE/async_bus" \
   --file "$STAGE/configs" --file "$STAGE/tests" -- '
 export AMB_ROOT=/work AMB_BIN=/bin/amb
 SC=tests/fixtures/expander-bus-short.toml
@@ -63,6 +66,8 @@ AMB_TEST_CAN=vcan0+vcan1 bus_processes --test-threads 1 lockstep levitation corr
 echo "tests rc=$?" >> out/tests.txt
 AMB_TEST_CAN=vcan0+vcan1 controller_node_no_alloc > out/no-alloc.txt 2>&1
 echo "no-alloc rc=$?" >> out/no-alloc.txt
+AMB_TEST_CAN=vcan0+vcan1 async_bus > out/async.txt 2>&1
+echo "async rc=$?" >> out/async.txt
 # candump/canplayer interop
 head -n 3000 out/candump-vcan0.log > out/short.log
 candump -L vcan1 > out/played-by-amb.log & P=$!

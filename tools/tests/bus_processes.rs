@@ -122,6 +122,19 @@ fn run_pair(ctrl_extra: &[&str], plant_extra: &[&str], limit: Duration) -> (Valu
     (json(&co, "amb controller"), json(&po, "amb plant"))
 }
 
+/// Lift off and hold for 1 s in lockstep, with `faults` on the controller's receive
+/// path; the plant counts a command missing after 5 ms (wall) and steps on.
+fn hold_with_faults(name: &str, faults: &str) -> (Value, Value) {
+    let f = write_faults(name, faults);
+    let sc = fixture("expander-bus-hold.toml");
+    let sc = sc.to_str().unwrap();
+    run_pair(
+        &["--scenario", sc, "--faults", f.to_str().unwrap()],
+        &["--scenario", sc, "--lockstep-wait", "0.005"],
+        Duration::from_secs(120),
+    )
+}
+
 fn clearance_m() -> f64 {
     // expander: 0.09 mm radial backup clearance (003_… Table 1)
     0.09e-3
@@ -162,23 +175,7 @@ fn lockstep_over_shared_memory_is_bit_identical_to_the_in_process_loop() {
 #[test]
 fn levitation_survives_one_percent_random_sample_loss() {
     let _one = serial();
-    let f = write_faults("loss", "seed = 3\nloss = 0.01\n");
-    let sc = fixture("expander-bus-hold.toml");
-    let (c, p) = run_pair(
-        &[
-            "--scenario",
-            sc.to_str().unwrap(),
-            "--faults",
-            f.to_str().unwrap(),
-        ],
-        &[
-            "--scenario",
-            sc.to_str().unwrap(),
-            "--lockstep-wait",
-            "0.005",
-        ],
-        Duration::from_secs(120),
-    );
+    let (c, p) = hold_with_faults("loss", "seed = 3\nloss = 0.01\n");
     let cycles = p["cycles"].as_f64().unwrap();
     let missed = p["missed_commands"].as_f64().unwrap();
     // Sensor frames are 5 of every 6 frames the controller receives: ~0.8-1.2 % of cycles.
@@ -200,23 +197,7 @@ fn levitation_survives_one_percent_random_sample_loss() {
 #[test]
 fn corrupted_and_duplicated_frames_are_counted_and_dropped() {
     let _one = serial();
-    let f = write_faults("corrupt", "seed = 9\ncorrupt = 0.02\nduplicate = 0.02\n");
-    let sc = fixture("expander-bus-hold.toml");
-    let (c, p) = run_pair(
-        &[
-            "--scenario",
-            sc.to_str().unwrap(),
-            "--faults",
-            f.to_str().unwrap(),
-        ],
-        &[
-            "--scenario",
-            sc.to_str().unwrap(),
-            "--lockstep-wait",
-            "0.005",
-        ],
-        Duration::from_secs(120),
-    );
+    let (c, p) = hold_with_faults("corrupt", "seed = 9\ncorrupt = 0.02\nduplicate = 0.02\n");
     let crc = c["rx_crc_errors"].as_f64().unwrap();
     let rep = c["rx_repeated"].as_f64().unwrap();
     let n = c["rx_accepted"].as_f64().unwrap();

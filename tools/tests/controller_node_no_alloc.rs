@@ -32,7 +32,11 @@ const WATCHED: u32 = 5000;
 
 #[test]
 fn the_controller_loop_allocates_nothing_per_cycle() {
-    let rig = Path::new(env!("CARGO_MANIFEST_DIR")).join("../configs/rigs/expander.toml");
+    // AMB_ROOT: the repository elsewhere (the vcan guest runs this binary in /work).
+    let root = std::env::var_os("AMB_ROOT")
+        .map(std::path::PathBuf::from)
+        .unwrap_or_else(|| Path::new(env!("CARGO_MANIFEST_DIR")).join(".."));
+    let rig = root.join("configs/rigs/expander.toml");
     let cfg = RigConfig::load(&rig).unwrap();
     let ctrl = controller_config(&cfg, "expander.toml").unwrap();
     let can = std::env::var("AMB_TEST_CAN").ok();

@@ -56,8 +56,10 @@ fn plant_and_controller_on_vcan() {
     // 2. The lockstep bus tests, run on vcan inside the guest.
     let t = read(&dir, "tests.txt");
     assert!(t.contains("test result: ok. 4 passed"), "{t}");
-    let t = read(&dir, "no-alloc.txt");
-    assert!(t.contains("test result: ok. 1 passed"), "{t}");
+    for name in ["no-alloc.txt", "async.txt"] {
+        let t = read(&dir, name);
+        assert!(t.contains("test result: ok. 1 passed"), "{name}: {t}");
+    }
 
     // The channels carry what the profile says: rig frames on vcan0, the rest on vcan1.
     let cycles = p["cycles"].as_u64().unwrap() as usize;

@@ -62,6 +62,11 @@ impl CanBus {
         })
     }
 
+    /// The sockets' file descriptors (for readiness in [`super::aio`]).
+    pub fn raw_fds(&self) -> heapless::Vec<std::os::fd::RawFd, 2> {
+        self.sockets.iter().map(|s| s.as_raw_fd()).collect()
+    }
+
     fn channel_of(&self, id: u32) -> usize {
         if self.sockets.len() < 2 {
             return 0;

@@ -4,8 +4,10 @@
 //!   controller frames go on the first and controller → rig frames on the second (the
 //!   two-channel profile of [`crate::load`]); every node receives from both;
 //! - `shm:NAME`: iceoryx2 shared memory ([`shm`]), the default where there is no CAN;
-//! - in-memory ([`mem`]) for unit tests (not openable by name).
+//! - in-memory ([`mem`]) for unit tests (not openable by name);
+//! - [`aio`]: any opened bus from tokio tasks (console, recorder).
 
+pub mod aio;
 pub mod can;
 pub mod mem;
 pub mod shm;
