@@ -263,6 +263,39 @@ mod tests {
     }
 
     #[test]
+    fn delay_and_jitter_hold_frames_back_within_bounds() {
+        let bus = MemBus::new(100);
+        let mut tx = bus.node();
+        let mut rx = FaultyBus::new(
+            bus.node(),
+            FaultConfig {
+                seed: 4,
+                delay_s: 0.004,
+                jitter_s: 0.002,
+                ..FaultConfig::default()
+            },
+        )
+        .unwrap();
+        let mut delays = Vec::new();
+        for k in 0..20u8 {
+            let f = Frame::new(1, false, false, &[k]).unwrap();
+            let sent = Instant::now();
+            tx.send(&f).unwrap();
+            let got = rx.recv(Some(Duration::from_millis(100))).unwrap().unwrap();
+            assert_eq!(got, f);
+            delays.push(sent.elapsed().as_secs_f64());
+        }
+        // 4 ms ± 2 ms, plus scheduling slack on a busy machine.
+        for d in &delays {
+            assert!((0.002..0.030).contains(d), "{d}");
+        }
+        let min = delays.iter().copied().fold(f64::INFINITY, f64::min);
+        let max = delays.iter().copied().fold(0.0, f64::max);
+        assert!(max - min > 0.0005, "jitter: {min}..{max}");
+        assert_eq!(rx.stats.delayed, 20);
+    }
+
+    #[test]
     fn bursts_and_validation() {
         let bus = MemBus::new(100);
         let mut tx = bus.node();

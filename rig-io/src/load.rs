@@ -148,7 +148,7 @@ impl LoadReport {
 pub enum LoadError {
     #[error("bus profile: {0}")]
     Profile(String),
-    #[error("bus load {load:.0} % on channel {channel} exceeds 100 % (at most {max_rate_hz:.0} Hz loop rate on this bus):\n{table}")]
+    #[error("bus load {load:.1} % on channel {channel} exceeds 100 % (at most {max_rate_hz:.0} Hz loop rate on this bus):\n{table}")]
     Overload {
         load: f64,
         channel: usize,

@@ -288,7 +288,7 @@ fn scenario_or_default(path: Option<&Path>, rig: &RigConfig) -> Result<Scenario,
         }
         None => Scenario::from_toml_str(
             &format!(
-                "[scenario]\nname = \"bus\"\nrig = \"{}\"\nduration_s = 1e9\non_refusal = \"continue\"\n",
+                "[scenario]\nname = \"bus\"\nrig = \"{}\"\nduration_s = 86400.0\non_refusal = \"continue\"\n",
                 rig.rig.name
             ),
             "(no scenario)",

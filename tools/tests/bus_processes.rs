@@ -341,3 +341,100 @@ fn operator_commands_come_from_a_third_process_and_only_the_operator_node_is_obe
     assert_eq!(p["end"], "duration reached");
     assert_eq!(c["end"], "the rig stopped");
 }
+
+#[test]
+fn bad_bus_input_is_refused_with_what_is_wrong() {
+    let r = rig();
+    let r = r.to_str().unwrap();
+    let cases: Vec<(Vec<String>, &str)> = vec![
+        (
+            vec!["plant".into(), r.into(), "--bus".into(), "shm:a/b".into()],
+            "shared-memory bus name",
+        ),
+        (
+            vec![
+                "controller".into(),
+                r.into(),
+                "--bus".into(),
+                "vcan0+vcan1+vcan2".into(),
+            ],
+            "two joined by +",
+        ),
+        (
+            vec![
+                "operator".into(),
+                "--bus".into(),
+                "shm:x".into(),
+                "--exec".into(),
+                "spin fast".into(),
+            ],
+            "`fast` is not a number",
+        ),
+    ];
+    for (args, want) in cases {
+        let a: Vec<&str> = args.iter().map(String::as_str).collect();
+        let o = amb(&a).output().unwrap();
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {err}");
+        assert!(err.contains(want), "{args:?}: {err}");
+    }
+    // A candump log with a bad line: its number and the problem.
+    let log = std::env::temp_dir().join(format!("amb-bad-{}.log", std::process::id()));
+    std::fs::write(&log, "(1.0) vcan0 100#0011\n(1.1) vcan0 1000#00\n").unwrap();
+    let o = amb(&[
+        "bus",
+        "play",
+        log.to_str().unwrap(),
+        "--bus",
+        "shm:bad-play",
+    ])
+    .output()
+    .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("line 2") && err.contains("3 or 8 hex digits"),
+        "{err}"
+    );
+    // A faults file with a probability above 1.
+    let f = write_faults("bad", "loss = 1.5\n");
+    let o = amb(&[
+        "controller",
+        r,
+        "--bus",
+        "shm:bad-f",
+        "--faults",
+        f.to_str().unwrap(),
+    ])
+    .output()
+    .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("faults.loss = 1.5"), "{err}");
+    // An unknown key in it.
+    let f = write_faults("bad2", "los = 0.1\n");
+    let o = amb(&[
+        "controller",
+        r,
+        "--bus",
+        "shm:bad-g",
+        "--faults",
+        f.to_str().unwrap(),
+    ])
+    .output()
+    .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("unknown field `los`"), "{err}");
+    // A [bus] profile that cannot carry the 10 kHz loop.
+    let rig_text = std::fs::read_to_string(rig()).unwrap() + "\n[bus]\nchannels = 1\n";
+    let rp = std::env::temp_dir().join(format!("amb-onebus-{}.toml", std::process::id()));
+    std::fs::write(&rp, rig_text).unwrap();
+    let o = amb(&["bus", "load", rp.to_str().unwrap()])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("172.5 %") && err.contains("at most 5757 Hz"),
+        "{err}"
+    );
+}
