@@ -14,6 +14,7 @@
 //! | [`transport`] | SocketCAN (vcan or real), iceoryx2 shared memory, in-memory; opening by name |
 //! | [`candump`] | candump `-L` log files: write and parse |
 //! | [`faults`] | seeded, bounded fault injection around any bus |
+//! | [`recorder`] | the drop recorder: lock-free hand-off, trigger / pretrigger window |
 
 pub mod bus;
 pub mod candump;
@@ -26,6 +27,7 @@ pub mod frame;
 pub mod layout;
 pub mod load;
 pub mod message;
+pub mod recorder;
 pub mod transport;
 
 pub use bus::{Bus, BusError};

@@ -1,0 +1,12 @@
+//! The drop recorder in the rig's trigger / pretrigger format (003_…): it taps the
+//! controller's samples without ever blocking the loop.
+//!
+//! | module | idea |
+//! |---|---|
+//! | [`handoff`] | lock-free single-producer single-consumer ring from the loop thread to the writer |
+//! | [`store`] | record folder: drop counter that survives restarts, retention of the last N |
+//! | [`window`] | the pretrigger ring, triggers, fixed-length or until-stopped records |
+
+pub mod handoff;
+pub mod store;
+pub mod window;
