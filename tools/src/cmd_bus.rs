@@ -10,6 +10,9 @@ use plant_model::RigConfig;
 use rig_io::codec::Shape;
 use rig_io::faults::{FaultConfig, FaultyBus};
 use rig_io::load::{self, BusProfile};
+use rig_io::recorder::mcap_out::RecordInfo;
+use rig_io::recorder::run::RecorderConfig;
+use rig_io::recorder::window::WindowConfig;
 use rig_io::transport::{self, AnyBus};
 use std::path::{Path, PathBuf};
 
@@ -112,6 +115,25 @@ pub struct ControllerArgs {
     pub wait_rig: f64,
     #[arg(long)]
     pub json: bool,
+    /// Drop recorder: write a record (drop-NNNNNN.mcap) per trigger (drop, alarm,
+    /// delevitation) into this folder; the drop counter survives restarts.
+    #[arg(long, value_name = "DIR")]
+    pub record: Option<PathBuf>,
+    /// Record sample rate, Hz (at least 1750, the 003_… logger; at most the loop rate).
+    #[arg(long, default_value_t = 1750.0)]
+    pub record_rate: f64,
+    /// Time before the trigger, s (003_…: 1.28).
+    #[arg(long, default_value_t = 1.28)]
+    pub pretrigger: f64,
+    /// Total record length, s (003_…: 6).
+    #[arg(long, default_value_t = 6.0)]
+    pub record_length: f64,
+    /// Keep recording until the rotor has landed and stopped (at most 600 s).
+    #[arg(long)]
+    pub until_stopped: bool,
+    /// Records kept in the folder (the oldest are removed).
+    #[arg(long, default_value_t = 100)]
+    pub keep: usize,
 }
 
 #[derive(Args, Debug)]
@@ -366,6 +388,10 @@ pub fn cmd_controller(a: &ControllerArgs) -> Result<(), String> {
         status_rate_hz: profile.status_rate_hz.min(ctrl.loop_rate_hz),
         rig_silent_s: a.rig_silent,
         wait_rig_s: a.wait_rig,
+        record: match &a.record {
+            Some(dir) => Some(recorder_setup(a, dir, &rig, &ctrl)?),
+            None => None,
+        },
     };
     let bus = open(&a.bus, CONTROLLER_NODE)?;
     let node = ControllerNode::new(bus, &ctrl, sc.as_ref(), opts)?;
@@ -390,6 +416,59 @@ pub fn cmd_controller(a: &ControllerArgs) -> Result<(), String> {
         }
     }
     Ok(())
+}
+
+fn recorder_setup(
+    a: &ControllerArgs,
+    dir: &Path,
+    rig: &RigConfig,
+    ctrl: &amb_controller::ControllerConfig,
+) -> Result<(RecorderConfig, RecordInfo), String> {
+    let window = WindowConfig {
+        sample_rate_hz: a.record_rate,
+        pretrigger_s: a.pretrigger,
+        record_s: a.record_length,
+        until_stopped: a.until_stopped,
+        max_record_s: 600.0_f64.max(a.record_length),
+    };
+    window.validate().map_err(|e| format!("--record: {e}"))?;
+    let rig_text =
+        std::fs::read_to_string(&a.rig).map_err(|e| format!("{}: {e}", a.rig.display()))?;
+    let mut axis_names = Vec::new();
+    for amb in &rig.ambs {
+        axis_names.push(format!("{}-x", amb.name));
+        axis_names.push(format!("{}-y", amb.name));
+    }
+    // Half the smallest backup clearance from the setpoint: out of the levitation band.
+    let c_min = rig
+        .backup_bearings
+        .iter()
+        .map(|b| b.radial_clearance_m)
+        .fold(f64::INFINITY, f64::min);
+    let delevitation_m = if c_min.is_finite() {
+        0.5 * c_min
+    } else {
+        0.5e-3
+    };
+    Ok((
+        RecorderConfig {
+            dir: dir.to_path_buf(),
+            window,
+            keep: a.keep,
+            delevitation_m,
+            stopped_below_rad_s: 10.0 * std::f64::consts::PI / 30.0,
+        },
+        RecordInfo {
+            rig: rig.rig.name.clone(),
+            rig_text,
+            loop_rate_hz: ctrl.loop_rate_hz,
+            sample_rate_hz: a.record_rate,
+            pretrigger_s: a.pretrigger,
+            record_s: a.record_length,
+            axis_names,
+            plane_names: rig.sensors.iter().map(|s| s.name.clone()).collect(),
+        },
+    ))
 }
 
 pub fn cmd_operator(a: &OperatorArgs) -> Result<(), String> {

@@ -5,8 +5,14 @@
 //! |---|---|
 //! | [`handoff`] | lock-free single-producer single-consumer ring from the loop thread to the writer |
 //! | [`store`] | record folder: drop counter that survives restarts, retention of the last N |
+//! | [`sample`] | one recorded cycle, `Copy` |
+//! | [`mcap_out`] | a record as an MCAP file: JSON-Schema channels, metadata, the rig attached, small chunks |
+//! | [`run`] | the loop's handle (decimation, events carried, never blocks) and the writer thread |
 //! | [`window`] | the pretrigger ring, triggers, fixed-length or until-stopped records |
 
 pub mod handoff;
+pub mod mcap_out;
+pub mod run;
+pub mod sample;
 pub mod store;
 pub mod window;

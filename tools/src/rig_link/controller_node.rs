@@ -22,6 +22,9 @@ use amb_controller::{Controller, ControllerConfig, SensorSample, State};
 use rig_io::codec::{Decoder, Encoder, Frames, Shape};
 use rig_io::convert::{self, OperatorRequest};
 use rig_io::message::{AlarmMsg, Message, OperatorCmdMsg};
+use rig_io::recorder::mcap_out::RecordInfo;
+use rig_io::recorder::run::{Recorder, RecorderConfig, RecorderSummary};
+use rig_io::recorder::sample::{RecordSample, EV_ALARM, EV_DROP};
 use rig_io::Bus;
 use std::time::{Duration, Instant};
 
@@ -36,6 +39,8 @@ pub struct ControllerOptions {
     pub rig_silent_s: f64,
     /// Exit when the first sample does not come within this long (wall).
     pub wait_rig_s: f64,
+    /// The drop recorder, when asked for.
+    pub record: Option<(RecorderConfig, RecordInfo)>,
 }
 
 impl Default for ControllerOptions {
@@ -46,6 +51,7 @@ impl Default for ControllerOptions {
             status_rate_hz: 200.0,
             rig_silent_s: 5.0,
             wait_rig_s: 60.0,
+            record: None,
         }
     }
 }
@@ -71,6 +77,8 @@ pub struct ControllerSummary {
     pub end: String,
     /// Step compute time (ns): p50, p99, max.
     pub compute_ns: [u64; 3],
+    /// What the drop recorder wrote.
+    pub recorder: Option<RecorderSummary>,
 }
 
 pub struct ControllerNode<B: Bus> {
@@ -95,6 +103,10 @@ pub struct ControllerNode<B: Bus> {
     started: bool,
     speed: f64,
     sample: SensorSample,
+    recorder: Option<Recorder>,
+    /// Last amplifier feedback: measured currents and enable mask.
+    measured_a: [f64; 5],
+    amp_enabled: u8,
 }
 
 impl<B: Bus> ControllerNode<B> {
@@ -127,6 +139,11 @@ impl<B: Bus> ControllerNode<B> {
             rx_repeated: 0,
             end: String::new(),
             compute_ns: [0; 3],
+            recorder: None,
+        };
+        let recorder = match opts.record.clone() {
+            Some((cfg, info)) => Some(Recorder::start(cfg, info)?),
+            None => None,
         };
         Ok(ControllerNode {
             bus,
@@ -150,6 +167,9 @@ impl<B: Bus> ControllerNode<B> {
             started: false,
             speed: 0.0,
             sample: SensorSample::new(0, 0.0),
+            recorder,
+            measured_a: [0.0; 5],
+            amp_enabled: 0,
         })
     }
 
@@ -229,6 +249,10 @@ impl<B: Bus> ControllerNode<B> {
         match msg {
             Message::OperatorCommand(m) => self.operator(&m, self.speed)?,
             Message::AmpStatus(a) if a.rig_stopped => return Ok(Some("the rig stopped".into())),
+            Message::AmpStatus(a) => {
+                self.measured_a = a.measured_a;
+                self.amp_enabled = a.amp_enabled;
+            }
             Message::Sensor(m) => return self.cycle(&m),
             _ => {}
         }
@@ -263,15 +287,38 @@ impl<B: Bus> ControllerNode<B> {
         let mut cm = convert::command_msg(cmd);
         cm.run_end = run_end;
         let mut raised = 0u8;
+        let mut events = 0u8;
         for e in cmd.events.events.iter() {
             match *e {
-                Event::AlarmRaised { alarm } => raised |= alarm.0,
+                Event::AlarmRaised { alarm } => {
+                    raised |= alarm.0;
+                    events |= EV_ALARM;
+                }
                 Event::DropTriggered { .. } => {
+                    events |= EV_DROP;
                     self.drop_counter = self.drop_counter.wrapping_add(1)
                 }
                 Event::SamplesMissed { count } => self.summary.samples_missed += count as u64,
                 _ => {}
             }
+        }
+        if let Some(r) = &mut self.recorder {
+            r.push(&RecordSample {
+                cycle: c,
+                time_s: self.sample.time_s,
+                sensor_m: self.sample.radial_m,
+                position_m: cmd.position_m,
+                current_cmd_a: cmd.current_a,
+                current_meas_a: self.measured_a,
+                speed_rad_s: self.speed,
+                enable_mask: cmd.enable_mask.0,
+                amp_enabled: m.amp_enabled,
+                state: convert::state_code(cmd.state),
+                alarms: cmd.alarms.0,
+                armed: cmd.armed,
+                events,
+                alarm_raised: raised,
+            });
         }
         let alarm = AlarmMsg {
             raised,
@@ -321,6 +368,7 @@ impl<B: Bus> ControllerNode<B> {
         s.rx_lost = st.lost;
         s.rx_repeated = st.repeated;
         s.end = end;
+        s.recorder = self.recorder.take().map(Recorder::finish);
         Ok(s)
     }
 

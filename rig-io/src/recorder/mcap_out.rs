@@ -1,0 +1,416 @@
+//! A record as an MCAP file (docs/mcap-format.md, "drop records"): JSON-Schema channels
+//! that Foxglove and the Python `mcap` package decode without project code, a metadata
+//! record `amb_hil.record` (trigger cause and time, pretrigger and posttrigger length,
+//! sample rate, rig, drop counter, software version, config hash), the rig config as an
+//! attachment.
+//!
+//! Log time of every message is the sample's rig time in ns; time zero of the record is
+//! `trigger_time_s` in the metadata (the trigger sample). Chunks are small (64 KiB) so
+//! that a file whose writer was killed is readable up to its last chunk.
+
+use super::sample::RecordSample;
+use super::window::{RecordSink, TriggerCause};
+use mcap::records::{MessageHeader, Metadata};
+use mcap::{Attachment, WriteOptions, Writer};
+use serde::Serialize;
+use std::collections::BTreeMap;
+use std::fs::File;
+use std::io::BufWriter;
+use std::path::{Path, PathBuf};
+
+const AXES_SCHEMA: &str = r#"{"type":"object","properties":{"t_s":{"type":"number"},"cycle":{"type":"integer"},"values":{"type":"array","items":{"type":"number"}}},"required":["t_s","cycle","values"]}"#;
+const SPEED_SCHEMA: &str = r#"{"type":"object","properties":{"t_s":{"type":"number"},"cycle":{"type":"integer"},"speed_rad_s":{"type":"number"}},"required":["t_s","cycle","speed_rad_s"]}"#;
+const STATE_SCHEMA: &str = r#"{"type":"object","properties":{"t_s":{"type":"number"},"cycle":{"type":"integer"},"state":{"type":"string"},"armed":{"type":"boolean"},"enable_mask":{"type":"integer"},"amp_enabled":{"type":"integer"},"alarms":{"type":"integer"}},"required":["t_s","cycle","state","enable_mask","amp_enabled","alarms"]}"#;
+const EVENT_SCHEMA: &str = r#"{"type":"object","properties":{"t_s":{"type":"number"},"cycle":{"type":"integer"},"kind":{"type":"string"},"text":{"type":"string"}},"required":["t_s","cycle","kind","text"]}"#;
+
+/// What every record of a run shares.
+#[derive(Debug, Clone)]
+pub struct RecordInfo {
+    pub rig: String,
+    pub rig_text: String,
+    pub loop_rate_hz: f64,
+    pub sample_rate_hz: f64,
+    pub pretrigger_s: f64,
+    pub record_s: f64,
+    /// Names of the control axes in use (`amb0-x`, …) and of the sensor planes.
+    pub axis_names: Vec<String>,
+    pub plane_names: Vec<String>,
+}
+
+#[derive(Serialize)]
+struct Axes<'a> {
+    t_s: f64,
+    cycle: u64,
+    values: &'a [f64],
+}
+
+#[derive(Serialize)]
+struct Speed {
+    t_s: f64,
+    cycle: u64,
+    speed_rad_s: f64,
+}
+
+#[derive(Serialize)]
+struct StateMsg {
+    t_s: f64,
+    cycle: u64,
+    state: &'static str,
+    armed: bool,
+    enable_mask: u8,
+    amp_enabled: u8,
+    alarms: u8,
+}
+
+#[derive(Serialize)]
+struct EventMsg<'a> {
+    t_s: f64,
+    cycle: u64,
+    kind: &'a str,
+    text: &'a str,
+}
+
+fn state_name(c: u8) -> &'static str {
+    match c {
+        0 => "landed",
+        1 => "levitating",
+        2 => "levitated",
+        3 => "spinning",
+        4 => "dropped",
+        5 => "coast-down",
+        6 => "e-stop",
+        _ => "unknown",
+    }
+}
+
+struct Open {
+    w: Writer<BufWriter<File>>,
+    path: PathBuf,
+    ch: [u16; 7],
+    seq: u32,
+    last_state: Option<(u8, u8)>,
+    samples: u64,
+}
+
+/// Writes records; one file per `start` … `finish`.
+pub struct McapRecorder {
+    info: RecordInfo,
+    open: Option<Open>,
+    next: Option<(u64, PathBuf)>,
+    buf: Vec<u8>,
+    /// Files finished: (drop number, path, samples, end reason).
+    pub finished: Vec<(u64, PathBuf, u64, String)>,
+    drop_number: u64,
+}
+
+impl McapRecorder {
+    pub fn new(info: RecordInfo) -> McapRecorder {
+        McapRecorder {
+            info,
+            open: None,
+            next: None,
+            buf: Vec::with_capacity(512),
+            finished: Vec::new(),
+            drop_number: 0,
+        }
+    }
+
+    /// The file (and drop number) the next `start` writes.
+    pub fn set_next(&mut self, number: u64, path: &Path) {
+        self.next = Some((number, path.to_path_buf()));
+    }
+
+    pub fn is_open(&self) -> bool {
+        self.open.is_some()
+    }
+
+    fn put<T: Serialize>(&mut self, k: usize, t_s: f64, m: &T) -> Result<(), String> {
+        let Some(o) = self.open.as_mut() else {
+            return Ok(());
+        };
+        self.buf.clear();
+        serde_json::to_writer(&mut self.buf, m).map_err(|e| e.to_string())?;
+        o.seq = o.seq.wrapping_add(1);
+        let t_ns = (t_s.max(0.0) * 1e9).round() as u64;
+        o.w.write_to_known_channel(
+            &MessageHeader {
+                channel_id: o.ch[k],
+                sequence: o.seq,
+                log_time: t_ns,
+                publish_time: t_ns,
+            },
+            &self.buf,
+        )
+        .map_err(|e| format!("{}: {e}", o.path.display()))
+    }
+
+    fn sample(&mut self, s: &RecordSample) -> Result<(), String> {
+        let na = self.info.axis_names.len().min(s.position_m.len());
+        let np = self.info.plane_names.len().min(s.sensor_m.len());
+        let mut sensors = [0.0; 4];
+        for j in 0..np {
+            sensors[2 * j] = s.sensor_m[j][0];
+            sensors[2 * j + 1] = s.sensor_m[j][1];
+        }
+        let (t, c) = (s.time_s, s.cycle);
+        self.put(
+            0,
+            t,
+            &Axes {
+                t_s: t,
+                cycle: c,
+                values: &s.position_m[..na],
+            },
+        )?;
+        self.put(
+            1,
+            t,
+            &Axes {
+                t_s: t,
+                cycle: c,
+                values: &sensors[..2 * np],
+            },
+        )?;
+        self.put(
+            2,
+            t,
+            &Axes {
+                t_s: t,
+                cycle: c,
+                values: &s.current_cmd_a[..na],
+            },
+        )?;
+        self.put(
+            3,
+            t,
+            &Axes {
+                t_s: t,
+                cycle: c,
+                values: &s.current_meas_a[..na],
+            },
+        )?;
+        self.put(
+            4,
+            t,
+            &Speed {
+                t_s: t,
+                cycle: c,
+                speed_rad_s: s.speed_rad_s,
+            },
+        )?;
+        let st = (s.state, s.alarms);
+        let changed = self.open.as_ref().is_none_or(|o| o.last_state != Some(st));
+        // state every sample would double the file; on change and every 0.1 s
+        let every = (self.info.sample_rate_hz / 10.0).max(1.0) as u64;
+        let periodic = self
+            .open
+            .as_ref()
+            .is_some_and(|o| o.samples.is_multiple_of(every));
+        if changed || periodic {
+            self.put(
+                5,
+                t,
+                &StateMsg {
+                    t_s: t,
+                    cycle: c,
+                    state: state_name(s.state),
+                    armed: s.armed,
+                    enable_mask: s.enable_mask,
+                    amp_enabled: s.amp_enabled,
+                    alarms: s.alarms,
+                },
+            )?;
+        }
+        if changed {
+            if let Some((old_state, old_alarms)) = self.open.as_ref().and_then(|o| o.last_state) {
+                if old_state != s.state {
+                    let text = format!("{} -> {}", state_name(old_state), state_name(s.state));
+                    self.event(s, "state", &text)?;
+                }
+                if s.alarms & !old_alarms != 0 {
+                    let text = format!("{}", amb_controller::AlarmFlags(s.alarms & !old_alarms));
+                    self.event(s, "alarm", &text)?;
+                }
+            }
+        }
+        if let Some(o) = self.open.as_mut() {
+            o.last_state = Some(st);
+            o.samples += 1;
+        }
+        Ok(())
+    }
+
+    fn event(&mut self, s: &RecordSample, kind: &str, text: &str) -> Result<(), String> {
+        self.put(
+            6,
+            s.time_s,
+            &EventMsg {
+                t_s: s.time_s,
+                cycle: s.cycle,
+                kind,
+                text,
+            },
+        )
+    }
+
+    fn open_file(
+        &mut self,
+        cause: TriggerCause,
+        trigger: &RecordSample,
+        pre: usize,
+    ) -> Result<(), String> {
+        let (number, path) = self
+            .next
+            .take()
+            .ok_or("recorder: no file chosen for the record")?;
+        let f =
+            File::create(&path).map_err(|e| format!("{}: cannot create: {e}", path.display()))?;
+        let mut w = WriteOptions::new()
+            .profile("")
+            .library(format!("amb-hil {}", env!("CARGO_PKG_VERSION")))
+            .compression(Some(mcap::Compression::Zstd))
+            .compression_level(1)
+            .chunk_size(Some(64 * 1024))
+            .create(BufWriter::new(f))
+            .map_err(|e| format!("{}: {e}", path.display()))?;
+        let e = |e: mcap::McapError| format!("{}: {e}", path.display());
+        let js = "jsonschema";
+        let sa = w
+            .add_schema("amb_hil.AxisValues", js, AXES_SCHEMA.as_bytes())
+            .map_err(e)?;
+        let sv = w
+            .add_schema("amb_hil.Speed", js, SPEED_SCHEMA.as_bytes())
+            .map_err(e)?;
+        let ss = w
+            .add_schema("amb_hil.ControllerState", js, STATE_SCHEMA.as_bytes())
+            .map_err(e)?;
+        let se = w
+            .add_schema("amb_hil.Event", js, EVENT_SCHEMA.as_bytes())
+            .map_err(e)?;
+        let mut axes_meta = BTreeMap::new();
+        axes_meta.insert("axes".to_string(), self.info.axis_names.join(","));
+        let mut plane_meta = BTreeMap::new();
+        let planes: Vec<String> = self
+            .info
+            .plane_names
+            .iter()
+            .flat_map(|p| [format!("{p}-x"), format!("{p}-y")])
+            .collect();
+        plane_meta.insert("axes".to_string(), planes.join(","));
+        let none = BTreeMap::new();
+        let ch = [
+            w.add_channel(sa, "/amb/position", "json", &axes_meta)
+                .map_err(e)?,
+            w.add_channel(sa, "/amb/sensor", "json", &plane_meta)
+                .map_err(e)?,
+            w.add_channel(sa, "/amb/current_command", "json", &axes_meta)
+                .map_err(e)?,
+            w.add_channel(sa, "/amb/current_measured", "json", &axes_meta)
+                .map_err(e)?,
+            w.add_channel(sv, "/amb/speed", "json", &none).map_err(e)?,
+            w.add_channel(ss, "/amb/state", "json", &none).map_err(e)?,
+            w.add_channel(se, "/amb/events", "json", &none).map_err(e)?,
+        ];
+        let mut meta = BTreeMap::new();
+        let i = &self.info;
+        meta.insert("trigger_cause".into(), cause.name());
+        meta.insert("trigger_time_s".into(), format!("{:?}", trigger.time_s));
+        meta.insert("trigger_cycle".into(), format!("{}", trigger.cycle));
+        let wall = std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .map(|d| d.as_nanos())
+            .unwrap_or(0);
+        meta.insert("trigger_wall_time_unix_ns".into(), format!("{wall}"));
+        meta.insert("pretrigger_s".into(), format!("{}", i.pretrigger_s));
+        meta.insert(
+            "posttrigger_s".into(),
+            format!("{}", i.record_s - i.pretrigger_s),
+        );
+        meta.insert("pretrigger_samples".into(), format!("{pre}"));
+        meta.insert("sample_rate_hz".into(), format!("{}", i.sample_rate_hz));
+        meta.insert("loop_rate_hz".into(), format!("{}", i.loop_rate_hz));
+        meta.insert("rig".into(), i.rig.clone());
+        meta.insert("drop_counter".into(), format!("{number}"));
+        meta.insert("software_version".into(), env!("CARGO_PKG_VERSION").into());
+        meta.insert("config_sha256".into(), sha256_hex(i.rig_text.as_bytes()));
+        w.write_metadata(&Metadata {
+            name: "amb_hil.record".into(),
+            metadata: meta,
+        })
+        .map_err(e)?;
+        w.attach(&Attachment {
+            log_time: 0,
+            create_time: 0,
+            name: "rig.toml".into(),
+            media_type: "application/toml".into(),
+            data: std::borrow::Cow::Borrowed(i.rig_text.as_bytes()),
+        })
+        .map_err(e)?;
+        self.drop_number = number;
+        self.open = Some(Open {
+            w,
+            path,
+            ch,
+            seq: 0,
+            last_state: None,
+            samples: 0,
+        });
+        Ok(())
+    }
+}
+
+/// SHA-256 of bytes, hex.
+pub fn sha256_hex(b: &[u8]) -> String {
+    use sha2::Digest;
+    let d = sha2::Sha256::digest(b);
+    d.iter().map(|x| format!("{x:02x}")).collect()
+}
+
+impl RecordSink<RecordSample> for McapRecorder {
+    fn start(
+        &mut self,
+        cause: TriggerCause,
+        pre: &[RecordSample],
+        trigger: &RecordSample,
+    ) -> Result<(), String> {
+        self.open_file(cause, trigger, pre.len())?;
+        for s in pre {
+            self.sample(s)?;
+        }
+        self.sample(trigger)?;
+        self.event(trigger, "trigger", &cause.name())
+    }
+
+    fn append(&mut self, s: &RecordSample) -> Result<(), String> {
+        self.sample(s)
+    }
+
+    fn note_trigger(&mut self, cause: TriggerCause, at: &RecordSample) -> Result<(), String> {
+        self.event(
+            at,
+            "trigger-ignored",
+            &format!("{} (a record is running)", cause.name()),
+        )
+    }
+
+    fn finish(&mut self, reason: &str) -> Result<(), String> {
+        let Some(mut o) = self.open.take() else {
+            return Ok(());
+        };
+        let samples = o.samples;
+        let path = o.path.clone();
+        let mut meta = BTreeMap::new();
+        meta.insert("end_reason".to_string(), reason.to_string());
+        meta.insert("samples".to_string(), format!("{samples}"));
+        o.w.write_metadata(&Metadata {
+            name: "amb_hil.record_end".into(),
+            metadata: meta,
+        })
+        .map_err(|e| format!("{}: {e}", path.display()))?;
+        o.w.finish()
+            .map_err(|e| format!("{}: {e}", path.display()))?;
+        self.finished
+            .push((self.drop_number, path, samples, reason.to_string()));
+        Ok(())
+    }
+}

@@ -1,0 +1,219 @@
+//! The recorder at run time: the loop hands every cycle over (decimated to the record
+//! rate, events carried to the next recorded sample so that a drop between two samples
+//! is never lost) and a writer thread turns triggers into files.
+//!
+//! The loop side (`Recorder::push`) never blocks, locks or allocates: when the writer
+//! cannot keep up the ring overflows and `status()` says so; when a file cannot be
+//! written (disk full) the error is counted and the loop goes on.
+
+use super::handoff::{handoff, Consumer, Producer};
+use super::mcap_out::{McapRecorder, RecordInfo};
+use super::sample::{RecordSample, EV_ALARM, EV_DROP};
+use super::store::Store;
+use super::window::{TriggerCause, Window, WindowConfig};
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::Arc;
+use std::thread::JoinHandle;
+use std::time::Duration;
+
+/// Recorder settings (`amb controller --record DIR …`).
+#[derive(Debug, Clone)]
+pub struct RecorderConfig {
+    pub dir: PathBuf,
+    pub window: WindowConfig,
+    /// Records kept in `dir` (the oldest go).
+    pub keep: usize,
+    /// A levitated rotor further than this from the setpoint on any enabled axis is a
+    /// delevitation (m).
+    pub delevitation_m: f64,
+    /// "Stopped" (until-stopped mode): landed and slower than this, rad/s.
+    pub stopped_below_rad_s: f64,
+}
+
+/// Shared counters (atomics: the loop may read them every cycle).
+#[derive(Debug, Default)]
+pub struct RecorderStatus {
+    pub overflows: AtomicU64,
+    pub write_errors: AtomicU64,
+    pub records: AtomicU64,
+}
+
+/// What the writer did, at the end.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct RecorderSummary {
+    /// (drop number, file, samples, end reason).
+    pub records: Vec<(u64, String, u64, String)>,
+    pub removed_by_retention: Vec<u64>,
+    pub overflows: u64,
+    pub write_errors: u64,
+    pub errors: Vec<String>,
+}
+
+/// The loop's handle.
+pub struct Recorder {
+    tx: Producer<RecordSample>,
+    ratio: f64,
+    carried: (u8, u8),
+    stop: Arc<AtomicBool>,
+    status: Arc<RecorderStatus>,
+    thread: Option<JoinHandle<RecorderSummary>>,
+}
+
+impl Recorder {
+    /// Start the writer thread. `loop_rate_hz` must be a multiple of the record rate.
+    pub fn start(cfg: RecorderConfig, info: RecordInfo) -> Result<Recorder, String> {
+        cfg.window.validate()?;
+        if cfg.window.sample_rate_hz > info.loop_rate_hz {
+            return Err(format!(
+                "record rate {} Hz above the loop rate {} Hz",
+                cfg.window.sample_rate_hz, info.loop_rate_hz
+            ));
+        }
+        // Record rate / loop rate: a cycle is recorded when ⌊cycle · ratio⌋ steps on
+        // (every k-th cycle when the rate divides the loop rate; 1750 Hz from a 10 kHz
+        // loop takes every 5th or 6th cycle, each with its own time stamp).
+        let ratio = cfg.window.sample_rate_hz / info.loop_rate_hz;
+        let store = Store::open(&cfg.dir, cfg.keep)?;
+        store.counter()?;
+        let window = Window::new(cfg.window)?;
+        // Two seconds of records in flight.
+        let (tx, rx) = handoff::<RecordSample>((2.0 * cfg.window.sample_rate_hz) as usize);
+        let stop = Arc::new(AtomicBool::new(false));
+        let status = Arc::new(RecorderStatus::default());
+        let (s2, st2) = (stop.clone(), status.clone());
+        let sink = McapRecorder::new(info);
+        let thread = std::thread::Builder::new()
+            .name("amb-recorder".into())
+            .spawn(move || writer(rx, window, sink, store, cfg, s2, st2))
+            .map_err(|e| format!("cannot start the recorder thread: {e}"))?;
+        Ok(Recorder {
+            tx,
+            ratio,
+            carried: (0, 0),
+            stop,
+            status,
+            thread: Some(thread),
+        })
+    }
+
+    /// One cycle of the loop (allocation- and lock-free).
+    pub fn push(&mut self, s: &RecordSample) {
+        self.carried.0 |= s.events;
+        self.carried.1 |= s.alarm_raised;
+        let n = |c: u64| (c as f64 * self.ratio).floor();
+        if s.cycle > 0 && n(s.cycle) == n(s.cycle - 1) {
+            return;
+        }
+        let mut r = *s;
+        r.events = self.carried.0;
+        r.alarm_raised = self.carried.1;
+        self.carried = (0, 0);
+        if !self.tx.push(&r) {
+            self.status.overflows.fetch_add(1, Ordering::Relaxed);
+        }
+    }
+
+    pub fn status(&self) -> &RecorderStatus {
+        &self.status
+    }
+
+    /// Close the running record and wait for the writer.
+    pub fn finish(mut self) -> RecorderSummary {
+        self.stop.store(true, Ordering::SeqCst);
+        match self.thread.take().map(|t| t.join()) {
+            Some(Ok(s)) => s,
+            _ => RecorderSummary {
+                records: Vec::new(),
+                removed_by_retention: Vec::new(),
+                overflows: self.status.overflows.load(Ordering::Relaxed),
+                write_errors: 1,
+                errors: vec!["the recorder thread panicked".into()],
+            },
+        }
+    }
+}
+
+fn writer(
+    mut rx: Consumer<RecordSample>,
+    mut window: Window<RecordSample>,
+    mut sink: McapRecorder,
+    store: Store,
+    cfg: RecorderConfig,
+    stop: Arc<AtomicBool>,
+    status: Arc<RecorderStatus>,
+) -> RecorderSummary {
+    let mut errors: Vec<String> = Vec::new();
+    let mut removed = Vec::new();
+    let mut prev: Option<RecordSample> = None;
+    let fail = |e: String, errors: &mut Vec<String>| {
+        status.write_errors.fetch_add(1, Ordering::Relaxed);
+        if errors.len() < 20 {
+            errors.push(e);
+        }
+    };
+    loop {
+        let Some(s) = rx.pop() else {
+            if stop.load(Ordering::SeqCst) && rx.is_empty() {
+                break;
+            }
+            std::thread::sleep(Duration::from_millis(1));
+            continue;
+        };
+        let trigger = if s.events & EV_DROP != 0 {
+            Some(TriggerCause::Drop)
+        } else if s.events & EV_ALARM != 0 {
+            Some(TriggerCause::Alarm(s.alarm_raised))
+        } else if prev.is_some_and(|p| matches!(p.state, 2 | 3))
+            && matches!(s.state, 2 | 3)
+            && (0..s.position_m.len()).any(|k| {
+                s.enable_mask & (1 << k) != 0 && s.position_m[k].abs() > cfg.delevitation_m
+            })
+        {
+            Some(TriggerCause::Delevitation)
+        } else {
+            None
+        };
+        prev = Some(s);
+        if trigger.is_some() && !window.recording() {
+            match store.next_record() {
+                Ok((n, p)) => sink.set_next(n, &p),
+                Err(e) => fail(e, &mut errors),
+            }
+        }
+        let stopped = s.state == 0 && s.speed_rad_s.abs() < cfg.stopped_below_rad_s;
+        let done_before = sink.finished.len();
+        if let Err(e) = window.push(s, trigger, stopped, &mut sink) {
+            fail(e, &mut errors);
+        }
+        if sink.finished.len() > done_before {
+            status.records.fetch_add(1, Ordering::Relaxed);
+            match store.enforce_retention() {
+                Ok(g) => removed.extend(g),
+                Err(e) => fail(e, &mut errors),
+            }
+        }
+    }
+    let done_before = sink.finished.len();
+    if let Err(e) = window.close("the run ended", &mut sink) {
+        fail(e, &mut errors);
+    }
+    if sink.finished.len() > done_before {
+        status.records.fetch_add(1, Ordering::Relaxed);
+        match store.enforce_retention() {
+            Ok(g) => removed.extend(g),
+            Err(e) => fail(e, &mut errors),
+        }
+    }
+    RecorderSummary {
+        records: sink
+            .finished
+            .iter()
+            .map(|(n, p, k, r)| (*n, p.display().to_string(), *k, r.clone()))
+            .collect(),
+        removed_by_retention: removed,
+        overflows: status.overflows.load(Ordering::Relaxed) + rx.overflows(),
+        write_errors: status.write_errors.load(Ordering::Relaxed),
+        errors,
+    }
+}

@@ -1,0 +1,192 @@
+//! The drop recorder in the controller process: a drop of the short expander scenario
+//! over shared memory gives one record in the rig's trigger/pretrigger format, that the
+//! Python `mcap` package reads without project code; the drop counter survives a
+//! restart and retention keeps the last N.
+
+use serde_json::Value;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+
+fn root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
+}
+
+fn amb() -> Command {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_amb"));
+    c.current_dir(root());
+    c
+}
+
+/// One run with the recorder on; returns the controller's summary.
+fn run(dir: &Path, bus: &str, extra: &[&str]) -> Value {
+    let rig = "configs/rigs/expander.toml";
+    let sc = "tests/fixtures/expander-bus-short.toml";
+    let mut args = vec![
+        "controller",
+        rig,
+        "--bus",
+        bus,
+        "--scenario",
+        sc,
+        "--json",
+        "--record",
+    ];
+    let d = dir.to_str().unwrap();
+    args.push(d);
+    args.extend_from_slice(extra);
+    let c = amb().args(&args).stdout(Stdio::piped()).spawn().unwrap();
+    let p = amb()
+        .args(["plant", rig, "--bus", bus, "--scenario", sc])
+        .stdout(Stdio::null())
+        .status()
+        .unwrap();
+    assert!(p.success());
+    let o = c.wait_with_output().unwrap();
+    assert!(o.status.success());
+    serde_json::from_slice(&o.stdout).unwrap()
+}
+
+fn read(p: &Path) -> Value {
+    let o = Command::new("python3")
+        .arg(root().join("tests/python/read_record.py"))
+        .arg(p)
+        .output()
+        .expect("python3");
+    assert!(
+        o.status.success(),
+        "read_record.py (pip install mcap): {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    serde_json::from_slice(&o.stdout).unwrap()
+}
+
+#[test]
+fn a_drop_gives_one_record_with_exactly_its_pretrigger_window() {
+    let dir = std::env::temp_dir().join(format!("amb-rec-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let bus = format!("shm:rec-{}", std::process::id());
+    let extra = [
+        "--record-rate",
+        "2000",
+        "--pretrigger",
+        "0.1",
+        "--record-length",
+        "0.25",
+    ];
+    let c = run(&dir, &bus, &extra);
+    let recs = c["recorder"]["records"].as_array().unwrap();
+    assert_eq!(recs.len(), 1, "{c}");
+    assert_eq!(recs[0][2], 500);
+    assert_eq!(recs[0][3], "record length reached");
+    let f = dir.join("drop-000001.mcap");
+    let r = read(&f);
+    // Every channel, JSON Schema, 0.25 s × 2000 Hz samples.
+    for t in [
+        "/amb/position",
+        "/amb/sensor",
+        "/amb/current_command",
+        "/amb/current_measured",
+        "/amb/speed",
+    ] {
+        assert_eq!(r["topics"][t]["count"], 500, "{t}: {r}");
+        assert_eq!(r["schemas"][t], "jsonschema");
+    }
+    assert!(r["topics"]["/amb/state"]["count"].as_u64().unwrap() >= 2);
+    assert!(r["topics"]["/amb/events"]["count"].as_u64().unwrap() >= 2);
+    assert!(r.get("log_time_mismatch").is_none());
+    let m = &r["metadata"]["amb_hil.record"];
+    assert_eq!(m["trigger_cause"], "drop");
+    assert_eq!(m["pretrigger_samples"], "200");
+    assert_eq!(m["sample_rate_hz"], "2000");
+    assert_eq!(m["pretrigger_s"], "0.1");
+    assert_eq!(m["posttrigger_s"], "0.15");
+    assert_eq!(m["rig"], "expander");
+    assert_eq!(m["drop_counter"], "1");
+    assert_eq!(m["config_sha256"].as_str().unwrap().len(), 64);
+    assert_eq!(r["attachments"][0], "rig.toml");
+    // The pretrigger window: exactly the 200 recorded cycles before the trigger cycle,
+    // every 5th loop cycle (10 kHz / 2 kHz), then the trigger at time zero.
+    let tc: u64 = m["trigger_cycle"].as_str().unwrap().parse().unwrap();
+    let tt: f64 = m["trigger_time_s"].as_str().unwrap().parse().unwrap();
+    let cycles: Vec<u64> = r["position_cycle"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_u64().unwrap())
+        .collect();
+    let times: Vec<f64> = r["position_t"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_f64().unwrap())
+        .collect();
+    assert_eq!(cycles[200], tc);
+    assert_eq!(times[200], tt);
+    for k in 0..500 {
+        assert_eq!(
+            cycles[k] as i64,
+            tc as i64 + 5 * (k as i64 - 200),
+            "sample {k}"
+        );
+    }
+    assert!(times[..200].iter().all(|&t| t < tt));
+    // The drop itself (the scenario's drop step) is the trigger: in the record's events.
+    assert_eq!(
+        r["metadata"]["amb_hil.record_end"]["end_reason"],
+        "record length reached"
+    );
+
+    // A second run into the same folder: counter 2; with --keep 1 only it remains.
+    let mut extra2 = extra.to_vec();
+    extra2.extend_from_slice(&["--keep", "1"]);
+    let c = run(&dir, &format!("{bus}-2"), &extra2);
+    assert_eq!(c["recorder"]["records"][0][0], 2, "{c}");
+    assert_eq!(c["recorder"]["removed_by_retention"][0], 1);
+    let left: Vec<String> = std::fs::read_dir(&dir)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().to_string())
+        .filter(|n| n.ends_with(".mcap"))
+        .collect();
+    assert_eq!(left, vec!["drop-000002.mcap".to_string()]);
+    let r2 = read(&dir.join("drop-000002.mcap"));
+    assert_eq!(r2["metadata"]["amb_hil.record"]["drop_counter"], "2");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn the_1750_hz_logger_of_003_from_a_10_khz_loop() {
+    // 1750 Hz does not divide 10 kHz: every 5th or 6th cycle, 1.28 s pretrigger.
+    let dir = std::env::temp_dir().join(format!("amb-rec1750-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let bus = format!("shm:rec1750-{}", std::process::id());
+    let c = run(&dir, &bus, &[]);
+    let recs = c["recorder"]["records"].as_array().unwrap();
+    assert_eq!(recs.len(), 1, "{c}");
+    // The run ends 0.3 s after the drop, before the 6 s record is full.
+    assert_eq!(recs[0][3], "the run ended");
+    let r = read(&dir.join("drop-000001.mcap"));
+    let m = &r["metadata"]["amb_hil.record"];
+    let tt: f64 = m["trigger_time_s"].as_str().unwrap().parse().unwrap();
+    let times: Vec<f64> = r["position_t"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_f64().unwrap())
+        .collect();
+    let pre = m["pretrigger_samples"]
+        .as_str()
+        .unwrap()
+        .parse::<usize>()
+        .unwrap();
+    // The drop comes 0.35 s into the run: the pretrigger holds all 0.35 s at 1750 Hz.
+    let expect = (tt * 1750.0).floor() as usize + 1;
+    assert!((expect as i64 - pre as i64).abs() <= 1, "{pre} vs {expect}");
+    // Mean interval 1/1750 s, each sample 0.5 or 0.6 ms after the previous.
+    for w in times.windows(2) {
+        let d = w[1] - w[0];
+        assert!((4.99e-4..6.01e-4).contains(&d), "{d}");
+    }
+    let mean = (times[times.len() - 1] - times[0]) / (times.len() - 1) as f64;
+    assert!((mean - 1.0 / 1750.0).abs() < 2e-6, "{mean}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
