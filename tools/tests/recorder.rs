@@ -122,15 +122,11 @@ fn a_drop_gives_one_record_with_exactly_its_pretrigger_window() {
         .collect();
     assert_eq!(cycles[200], tc);
     assert_eq!(times[200], tt);
-    for k in 0..500 {
-        assert_eq!(
-            cycles[k] as i64,
-            tc as i64 + 5 * (k as i64 - 200),
-            "sample {k}"
-        );
+    assert_eq!(cycles.len(), 500);
+    for (k, c) in cycles.iter().enumerate() {
+        assert_eq!(*c as i64, tc as i64 + 5 * (k as i64 - 200), "sample {k}");
     }
     assert!(times[..200].iter().all(|&t| t < tt));
-    // The drop itself (the scenario's drop step) is the trigger: in the record's events.
     assert_eq!(
         r["metadata"]["amb_hil.record_end"]["end_reason"],
         "record length reached"
