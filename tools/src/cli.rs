@@ -110,6 +110,16 @@ enum Cmd {
     Controller(crate::cmd_bus::ControllerArgs),
     /// Operator commands over the bus from a script (`--exec "levitate; wait levitated"`).
     Operator(crate::cmd_bus::OperatorArgs),
+    /// A drop record (`amb controller --record`): its trigger metadata and channels;
+    /// `--recover` rewrites a record whose writer was killed.
+    Replay {
+        file: PathBuf,
+        /// Rewrite what is readable into a whole file (default FILE.recovered.mcap).
+        #[arg(long, value_name = "OUT", num_args = 0..=1)]
+        recover: Option<Option<PathBuf>>,
+        #[arg(long)]
+        json: bool,
+    },
     /// Bus utilities: candump logs, playback, bus load, the DBC file.
     #[command(subcommand)]
     Bus(crate::cmd_bus::BusCmd),
@@ -204,6 +214,11 @@ pub fn main() -> ExitCode {
             sync_tolerance,
         ),
         Cmd::Bench { rigs, quick } => cmd_bench(&rigs, quick),
+        Cmd::Replay {
+            file,
+            recover,
+            json,
+        } => crate::cmd_replay::cmd_replay(&file, recover, json),
         Cmd::Plant(a) => crate::cmd_bus::cmd_plant(&a),
         Cmd::Controller(a) => crate::cmd_bus::cmd_controller(&a),
         Cmd::Operator(a) => crate::cmd_bus::cmd_operator(&a),

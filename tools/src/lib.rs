@@ -12,6 +12,7 @@ pub mod cli;
 pub mod closed_loop;
 pub mod cmd_analyze;
 pub mod cmd_bus;
+pub mod cmd_replay;
 pub mod drop_sim;
 pub mod mcap_log;
 pub mod rig_link;

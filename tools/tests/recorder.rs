@@ -7,6 +7,13 @@ use serde_json::Value;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 
+/// One run at a time: two real-time pairs would compete for the two cores.
+static ONE_AT_A_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+fn serial() -> std::sync::MutexGuard<'static, ()> {
+    ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner())
+}
+
 fn root() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
 }
@@ -62,6 +69,7 @@ fn read(p: &Path) -> Value {
 
 #[test]
 fn a_drop_gives_one_record_with_exactly_its_pretrigger_window() {
+    let _one = serial();
     let dir = std::env::temp_dir().join(format!("amb-rec-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     let bus = format!("shm:rec-{}", std::process::id());
@@ -151,6 +159,7 @@ fn a_drop_gives_one_record_with_exactly_its_pretrigger_window() {
 
 #[test]
 fn the_1750_hz_logger_of_003_from_a_10_khz_loop() {
+    let _one = serial();
     // 1750 Hz does not divide 10 kHz: every 5th or 6th cycle, 1.28 s pretrigger.
     let dir = std::env::temp_dir().join(format!("amb-rec1750-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
@@ -184,5 +193,114 @@ fn the_1750_hz_logger_of_003_from_a_10_khz_loop() {
     }
     let mean = (times[times.len() - 1] - times[0]) / (times.len() - 1) as f64;
     assert!((mean - 1.0 / 1750.0).abs() < 2e-6, "{mean}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// A real-time run whose controller gets `signal` 1.5 s in, during the 6 s record.
+fn signalled(signal: i32, tag: &str) -> (PathBuf, Value) {
+    let dir = std::env::temp_dir().join(format!("amb-rec-{tag}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let bus = format!("shm:rec-{tag}-{}", std::process::id());
+    let rig = "configs/rigs/expander.toml";
+    let sc = "tests/fixtures/expander-bus-drop-hold.toml";
+    let c = amb()
+        .args([
+            "controller",
+            rig,
+            "--bus",
+            &bus,
+            "--scenario",
+            sc,
+            "--json",
+            "--record",
+            dir.to_str().unwrap(),
+        ])
+        .stdout(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut p = amb()
+        .args([
+            "plant",
+            rig,
+            "--bus",
+            &bus,
+            "--scenario",
+            sc,
+            "--clock",
+            "realtime",
+            "--duration",
+            "4",
+        ])
+        .stdout(Stdio::null())
+        .spawn()
+        .unwrap();
+    std::thread::sleep(std::time::Duration::from_millis(1500));
+    // SAFETY: plain kill(2) of our own child.
+    unsafe {
+        libc::kill(c.id() as i32, signal);
+    }
+    let o = c.wait_with_output().unwrap();
+    let _ = p.kill();
+    let _ = p.wait();
+    let v = if signal == libc::SIGTERM {
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stdout));
+        serde_json::from_slice(&o.stdout).unwrap()
+    } else {
+        Value::Null
+    };
+    (dir, v)
+}
+
+#[test]
+fn sigterm_finalizes_the_open_record() {
+    let _one = serial();
+    let (dir, c) = signalled(libc::SIGTERM, "term");
+    assert_eq!(c["end"], "terminated by a signal", "{c}");
+    let recs = c["recorder"]["records"].as_array().unwrap();
+    assert_eq!(recs.len(), 1, "{c}");
+    assert_eq!(recs[0][3], "the run ended");
+    // Whole: the Python reader (seeking, needs the summary) reads it.
+    let r = read(&dir.join("drop-000001.mcap"));
+    let n = r["topics"]["/amb/position"]["count"].as_u64().unwrap();
+    assert!(n > 1000, "{n} samples");
+    assert_eq!(
+        r["metadata"]["amb_hil.record_end"]["samples"],
+        n.to_string()
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn after_sigkill_the_record_is_readable_up_to_its_last_chunk_and_recovers_whole() {
+    let _one = serial();
+    let (dir, _) = signalled(libc::SIGKILL, "kill");
+    let f = dir.join("drop-000001.mcap");
+    // `amb replay` says it is damaged and what to do.
+    let o = amb()
+        .args(["replay", f.to_str().unwrap()])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains("--recover"), "{err}");
+    // --recover rewrites what was on disk into a whole file.
+    let out = dir.join("recovered.mcap");
+    let o = amb()
+        .args([
+            "replay",
+            f.to_str().unwrap(),
+            "--recover",
+            out.to_str().unwrap(),
+        ])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let r = read(&out);
+    let n = r["topics"]["/amb/position"]["count"].as_u64().unwrap();
+    // 1.5 s into the run, the drop at about 0.3 s: over 1 s of samples at 1750 Hz, of
+    // which at most the last 64 KiB chunk is lost.
+    assert!(n > 1000, "{n} samples recovered");
+    assert_eq!(r["metadata"]["amb_hil.record"]["trigger_cause"], "drop");
+    assert_eq!(r["attachments"][0], "rig.toml");
     let _ = std::fs::remove_dir_all(&dir);
 }
