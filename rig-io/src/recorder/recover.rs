@@ -108,15 +108,12 @@ pub fn recover<W: Write + Seek>(buf: &[u8], out: W) -> Result<Inspection, String
         .compression(Some(mcap::Compression::Zstd))
         .create(out)
         .map_err(|e| e.to_string())?;
-    let mut seq = 0u32;
     let ins = walk(buf, |r| {
         let e = |e: mcap::McapError| e.to_string();
         match r {
-            Record::Schema { header, data } => {
-                if header.id != 0 {
-                    w.add_schema_with_id(header.id, &header.name, &header.encoding, &data)
-                        .map_err(e)?;
-                }
+            Record::Schema { header, data } if header.id != 0 => {
+                w.add_schema_with_id(header.id, &header.name, &header.encoding, &data)
+                    .map_err(e)?;
             }
             Record::Channel(c) => {
                 w.add_channel_with_id(
@@ -129,7 +126,6 @@ pub fn recover<W: Write + Seek>(buf: &[u8], out: W) -> Result<Inspection, String
                 .map_err(e)?;
             }
             Record::Message { header, data } => {
-                seq = seq.wrapping_add(1);
                 w.write_to_known_channel(
                     &MessageHeader {
                         channel_id: header.channel_id,
@@ -155,7 +151,6 @@ pub fn recover<W: Write + Seek>(buf: &[u8], out: W) -> Result<Inspection, String
         }
         Ok(())
     })?;
-    let _ = seq;
     w.finish().map_err(|e| e.to_string())?;
     Ok(ins)
 }
