@@ -119,6 +119,13 @@ enum Cmd {
         recover: Option<Option<PathBuf>>,
         #[arg(long)]
         json: bool,
+        /// Play the recorded sensor samples onto this bus (vcan0, shm:NAME) as sensor
+        /// frames, paced by their recorded time.
+        #[arg(long, value_name = "BUS")]
+        to_bus: Option<String>,
+        /// With --to-bus: a factor of the recorded pace (1 = as recorded) or `max`.
+        #[arg(long, default_value = "1")]
+        rate: String,
     },
     /// Bus utilities: candump logs, playback, bus load, the DBC file.
     #[command(subcommand)]
@@ -218,7 +225,9 @@ pub fn main() -> ExitCode {
             file,
             recover,
             json,
-        } => crate::cmd_replay::cmd_replay(&file, recover, json),
+            to_bus,
+            rate,
+        } => crate::cmd_replay::cmd_replay(&file, recover, json, to_bus.as_deref(), &rate),
         Cmd::Plant(a) => crate::cmd_bus::cmd_plant(&a),
         Cmd::Controller(a) => crate::cmd_bus::cmd_controller(&a),
         Cmd::Operator(a) => crate::cmd_bus::cmd_operator(&a),

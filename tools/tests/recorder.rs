@@ -304,3 +304,81 @@ fn after_sigkill_the_record_is_readable_up_to_its_last_chunk_and_recovers_whole(
     assert_eq!(r["attachments"][0], "rig.toml");
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn replay_onto_a_bus_arrives_in_order_with_the_recorded_pacing() {
+    let _one = serial();
+    use rig_io::codec::{Decoder, Shape};
+    use rig_io::message::Message;
+    use rig_io::Bus;
+    let dir = std::env::temp_dir().join(format!("amb-rec-play-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let bus = format!("shm:rec-play-{}", std::process::id());
+    run(
+        &dir,
+        &bus,
+        &[
+            "--record-rate",
+            "2000",
+            "--pretrigger",
+            "0.1",
+            "--record-length",
+            "0.25",
+        ],
+    );
+    let f = dir.join("drop-000001.mcap");
+    let recorded = read(&f);
+    let rec_cycles: Vec<u64> = recorded["position_cycle"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_u64().unwrap())
+        .collect();
+    let rec_t: Vec<f64> = recorded["position_t"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_f64().unwrap())
+        .collect();
+    // Listen first (shared memory drops frames sent before a subscriber exists).
+    let play_bus = format!("shm:rec-play2-{}", std::process::id());
+    let mut rx = rig_io::transport::open(&play_bus, 9).unwrap();
+    let mut player = amb()
+        .args([
+            "replay",
+            f.to_str().unwrap(),
+            "--to-bus",
+            &play_bus,
+            "--rate",
+            "1",
+        ])
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut dec = Decoder::new(Shape::Fd);
+    let mut got = Vec::new();
+    let mut at = Vec::new();
+    let t0 = std::time::Instant::now();
+    while got.len() < rec_cycles.len() && t0.elapsed().as_secs() < 20 {
+        if let Some(fr) = rx
+            .recv(Some(std::time::Duration::from_millis(200)))
+            .unwrap()
+        {
+            if let Ok(Some(Message::Sensor(m))) = dec.decode(&fr) {
+                got.push(m.cycle as u64);
+                at.push(t0.elapsed().as_secs_f64());
+            }
+        }
+    }
+    assert!(player.wait().unwrap().success());
+    assert_eq!(got, rec_cycles, "every sample, in order");
+    assert_eq!(dec.stats.lost, 0);
+    // Pacing: the spans agree within 20 % (0.25 s recorded).
+    let played = at[at.len() - 1] - at[0];
+    let span = rec_t[rec_t.len() - 1] - rec_t[0];
+    assert!(
+        (played - span).abs() < 0.2 * span,
+        "played {played} s of {span} s"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -8,12 +8,14 @@
 //! | [`sample`] | one recorded cycle, `Copy` |
 //! | [`mcap_out`] | a record as an MCAP file: JSON-Schema channels, metadata, the rig attached, small chunks |
 //! | [`recover`] | read a record back, also a truncated one; rewrite what is readable |
+//! | [`replay`] | the sensor stream of a record, for `amb replay --to-bus` |
 //! | [`run`] | the loop's handle (decimation, events carried, never blocks) and the writer thread |
 //! | [`window`] | the pretrigger ring, triggers, fixed-length or until-stopped records |
 
 pub mod handoff;
 pub mod mcap_out;
 pub mod recover;
+pub mod replay;
 pub mod run;
 pub mod sample;
 pub mod store;

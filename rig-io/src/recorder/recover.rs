@@ -95,6 +95,14 @@ fn walk_inner(
     Ok(ins)
 }
 
+/// Walk every readable record of a file (for readers of particular channels).
+pub fn walk_records(
+    buf: &[u8],
+    f: impl FnMut(Record<'_>) -> Result<(), String>,
+) -> Result<Inspection, String> {
+    walk(buf, f)
+}
+
 /// What a file holds and whether it is whole.
 pub fn inspect(buf: &[u8]) -> Result<Inspection, String> {
     walk(buf, |_| Ok(()))
