@@ -268,8 +268,9 @@ impl McapRecorder {
         let mut w = WriteOptions::new()
             .profile("")
             .library(format!("amb-hil {}", env!("CARGO_PKG_VERSION")))
-            .compression(Some(mcap::Compression::Zstd))
-            .compression_level(1)
+            // LZ4: about twice the throughput of zstd level 1 for a larger file; the
+            // recorder must keep up with a 10 kHz loop.
+            .compression(Some(mcap::Compression::Lz4))
             .chunk_size(Some(64 * 1024))
             .create(BufWriter::new(f))
             .map_err(|e| format!("{}: {e}", path.display()))?;

@@ -97,21 +97,31 @@ impl Recorder {
         })
     }
 
-    /// One cycle of the loop (allocation- and lock-free).
+    /// One cycle of the loop (allocation- and lock-free); when the ring is full the
+    /// sample is dropped and counted.
     pub fn push(&mut self, s: &RecordSample) {
+        if !self.offer(s) {
+            self.status.overflows.fetch_add(1, Ordering::Relaxed);
+        }
+    }
+
+    /// As `push`, but a full ring is reported (`false`) instead of counted, and the
+    /// sample's events stay carried: for benchmarks that wait for the writer.
+    pub fn offer(&mut self, s: &RecordSample) -> bool {
         self.carried.0 |= s.events;
         self.carried.1 |= s.alarm_raised;
         let n = |c: u64| (c as f64 * self.ratio).floor();
         if s.cycle > 0 && n(s.cycle) == n(s.cycle - 1) {
-            return;
+            return true;
         }
         let mut r = *s;
         r.events = self.carried.0;
         r.alarm_raised = self.carried.1;
-        self.carried = (0, 0);
         if !self.tx.push(&r) {
-            self.status.overflows.fetch_add(1, Ordering::Relaxed);
+            return false;
         }
+        self.carried = (0, 0);
+        true
     }
 
     pub fn status(&self) -> &RecorderStatus {
@@ -212,7 +222,7 @@ fn writer(
             .map(|(n, p, k, r)| (*n, p.display().to_string(), *k, r.clone()))
             .collect(),
         removed_by_retention: removed,
-        overflows: status.overflows.load(Ordering::Relaxed) + rx.overflows(),
+        overflows: status.overflows.load(Ordering::Relaxed),
         write_errors: status.write_errors.load(Ordering::Relaxed),
         errors,
     }
