@@ -4,12 +4,16 @@
 #
 #   scripts/fuzz.sh 60
 #
-# Targets (rig-io/fuzz/fuzz_targets): `decode` (arbitrary frames into the decoder of
+# Targets (rig-io/fuzz/fuzz_targets): `record` (arbitrary bytes as a drop record:
+# inspect, replay stream, recover return, never panic out), `decode` (arbitrary frames into the decoder of
 # both shapes and arbitrary text into the candump parser: no panic, statistics add
 # up) and `roundtrip` (arbitrary SensorMsg / CommandMsg values encoded and decoded:
 # within half an LSB or saturated). Needs the nightly toolchain; installs cargo-fuzz
 # from crates.io when it is missing. The corpus is kept in rig-io/fuzz/corpus (not
 # committed); a crash leaves its input in rig-io/fuzz/artifacts/<target>/ and fails.
+# Memory limits: the mcap crate (0.26) reserves a string's declared length before it
+# checks the bytes are there, so a corrupted record can ask for up to 4 GiB of (never
+# touched) memory; libFuzzer's default 2 GiB malloc limit would report that as a crash.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -37,10 +41,10 @@ fi
 cd rig-io
 status=0
 summary=()
-for target in decode roundtrip; do
+for target in decode roundtrip record; do
   echo "== cargo fuzz run $target (${SECS} s)"
   log="$(mktemp)"
-  if "${FUZZ[@]}" "$target" -- -max_total_time="$SECS" -print_final_stats=1 2>&1 | tee "$log" \
+  if "${FUZZ[@]}" "$target" -- -max_total_time="$SECS" -print_final_stats=1 -rss_limit_mb=8192 -malloc_limit_mb=8192 2>&1 | tee "$log" \
       | grep -E '^#[0-9]+[[:space:]]+(DONE|pulse)|panicked|ERROR|Test unit written|SUMMARY'; then :; fi
   rc="${PIPESTATUS[0]}"
   runs="$(grep -oE '^stat::number_of_executed_units: *[0-9]+' "$log" | grep -oE '[0-9]+$' || true)"

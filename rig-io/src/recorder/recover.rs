@@ -6,8 +6,8 @@
 //! Truncated, corrupted or foreign files give an error naming the byte offset and what
 //! was wrong; nothing here panics on any input (fuzzed with the decoder target).
 
-use mcap::read::{ChunkFlattener, Options};
 use mcap::records::{MessageHeader, Record};
+use mcap::sans_io::{LinearReadEvent, LinearReader, LinearReaderOptions};
 use mcap::{Attachment, WriteOptions};
 use std::collections::BTreeMap;
 use std::io::{Seek, Write};
@@ -26,9 +26,48 @@ pub struct Inspection {
     pub error: Option<String>,
 }
 
-fn flattener(buf: &[u8]) -> Result<ChunkFlattener<'_>, String> {
-    ChunkFlattener::new_with_options(buf, Options::IgnoreEndMagic.into())
-        .map_err(|e| format!("not an MCAP file: {e}"))
+/// Largest record (or decompressed chunk) accepted: a corrupted length field must not
+/// make the reader allocate gigabytes. Our chunks are 64 KiB.
+pub const RECORD_LIMIT: usize = 64 << 20;
+
+/// The records of a file with chunks unpacked, read with a record-length limit (the
+/// mcap crate's `ChunkFlattener` with a limit it does not expose).
+struct Records<'a> {
+    buf: &'a [u8],
+    reader: LinearReader,
+}
+
+impl<'a> Iterator for Records<'a> {
+    type Item = mcap::McapResult<Record<'a>>;
+
+    fn next(&mut self) -> Option<Self::Item> {
+        while let Some(event) = self.reader.next_event() {
+            match event {
+                Ok(LinearReadEvent::ReadRequest(need)) => {
+                    let len = need.min(self.buf.len());
+                    self.reader.insert(len).copy_from_slice(&self.buf[..len]);
+                    self.reader.notify_read(len);
+                    self.buf = &self.buf[len..];
+                }
+                Ok(LinearReadEvent::Record { data, opcode }) => {
+                    return Some(mcap::parse_record(opcode, data).map(|r| r.into_owned()))
+                }
+                Err(e) => return Some(Err(e)),
+            }
+        }
+        None
+    }
+}
+
+fn flattener(buf: &[u8]) -> Result<Records<'_>, String> {
+    Ok(Records {
+        buf,
+        reader: LinearReader::new_with_options(
+            LinearReaderOptions::default()
+                .with_skip_end_magic(true)
+                .with_record_length_limit(RECORD_LIMIT),
+        ),
+    })
 }
 
 /// Walk a file's records; `f` sees each until the first error.
