@@ -81,6 +81,7 @@ pub fn status_msg(c: &Command, speed_rad_s: f64, drop_counter: u8) -> StatusMsg 
         position_m: c.position_m,
         saturated: c.saturated.0,
         drop_counter,
+        recorder_fault: false,
     }
 }
 

@@ -448,6 +448,12 @@ pub const STATUS: MessageLayout = MessageLayout {
         flag("Armed", 1, 0, "armed"),
         flag("DriveEnable", 1, 1, "drive enabled"),
         flag("BrakeEngaged", 1, 2, "brake engaged"),
+        flag(
+            "RecorderFault",
+            1,
+            3,
+            "the drop recorder lost samples (writer behind) or cannot write (disk full)",
+        ),
         int(
             "Speed",
             2,

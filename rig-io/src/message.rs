@@ -62,6 +62,8 @@ pub struct StatusMsg {
     pub position_m: [f64; AXES],
     pub saturated: u8,
     pub drop_counter: u8,
+    /// The drop recorder lost samples or cannot write.
+    pub recorder_fault: bool,
 }
 
 /// An alarm raised (controller → all).
@@ -191,6 +193,7 @@ impl Message {
                 w.flag("Armed", m.armed);
                 w.flag("DriveEnable", m.drive_enabled);
                 w.flag("BrakeEngaged", m.brake_engaged);
+                w.flag("RecorderFault", m.recorder_fault);
                 w.put("Speed", m.speed_rad_s);
                 w.int("Cycle", m.cycle as i64);
                 w.int("Alarms", m.alarms as i64);
@@ -292,6 +295,7 @@ impl Message {
                     armed: r.flag("Armed"),
                     drive_enabled: r.flag("DriveEnable"),
                     brake_engaged: r.flag("BrakeEngaged"),
+                    recorder_fault: r.flag("RecorderFault"),
                     speed_rad_s: r.get("Speed"),
                     cycle: r.int("Cycle") as u32,
                     alarms: r.int("Alarms") as u8,

@@ -167,6 +167,7 @@ fn status(i: u32) -> Case {
         position_m,
         saturated: (i * 3) as u8,
         drop_counter: (250 + 3 * i) as u8,
+        recorder_fault: i == 1,
     };
     (
         Message::Status(m),
@@ -175,6 +176,7 @@ fn status(i: u32) -> Case {
             ("Armed", b(m.armed)),
             ("DriveEnable", b(m.drive_enabled)),
             ("BrakeEngaged", b(m.brake_engaged)),
+            ("RecorderFault", b(m.recorder_fault)),
             ("Speed", m.speed_rad_s),
             ("Cycle", m.cycle as f64),
             ("Alarms", m.alarms as f64),

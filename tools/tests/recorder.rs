@@ -382,3 +382,66 @@ fn replay_onto_a_bus_arrives_in_order_with_the_recorded_pacing() {
     );
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn a_recorder_that_cannot_write_raises_its_status_and_the_loop_goes_on() {
+    let _one = serial();
+    use rig_io::codec::{Decoder, Shape};
+    use rig_io::message::Message;
+    use rig_io::Bus;
+    let dir = std::env::temp_dir().join(format!("amb-rec-full-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    // A stand-in for a full or failed disk: the drop counter cannot be written (a
+    // folder is where its temporary file must go), so no record can start.
+    std::fs::create_dir_all(dir.join("drop-counter.tmp")).unwrap();
+    let bus = format!("shm:rec-full-{}", std::process::id());
+    // Listen to the controller's heartbeats while the run goes (a subscriber loses a
+    // publisher's frames when that publisher goes away).
+    let (ready_tx, ready_rx) = std::sync::mpsc::channel();
+    let listen_bus = bus.clone();
+    let listener = std::thread::spawn(move || {
+        let mut rx = rig_io::transport::open(&listen_bus, 9).unwrap();
+        ready_tx.send(()).unwrap();
+        let mut dec = Decoder::new(Shape::Fd);
+        let (mut faults, mut beats, mut frames) = (0u32, 0u32, 0u32);
+        let mut idle = 0;
+        while idle < 40 {
+            match rx.recv(Some(std::time::Duration::from_millis(50))).unwrap() {
+                Some(f) => {
+                    idle = 0;
+                    frames += 1;
+                    if let Ok(Some(Message::Status(s))) = dec.decode(&f) {
+                        beats += 1;
+                        faults += s.recorder_fault as u32;
+                    }
+                }
+                None => idle += 1,
+            }
+        }
+        (faults, beats, frames)
+    });
+    ready_rx.recv().unwrap();
+    let c = run(&dir, &bus, &[]);
+    let (faults, beats, frames) = listener.join().unwrap();
+    assert!(c["recorder"]["write_errors"].as_u64().unwrap() >= 1, "{c}");
+    assert!(
+        c["recorder"]["records"].as_array().unwrap().is_empty(),
+        "{c}"
+    );
+    assert!(
+        c["recorder"]["errors"][0]
+            .as_str()
+            .unwrap()
+            .contains("drop-counter"),
+        "{c}"
+    );
+    // The heartbeats say so from the drop on (0.35 s of a 0.65 s run, 200 Hz).
+    assert!(beats > 100, "{beats} heartbeats in {frames} frames");
+    assert!(
+        faults > 40 && faults < beats,
+        "{faults} of {beats} heartbeats with the fault"
+    );
+    // The loop went on to the scenario's end.
+    assert_eq!(c["end"], "scenario ended");
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -183,7 +183,12 @@ impl<B: Bus> ControllerNode<B> {
 
     fn send_status(&mut self, speed_rad_s: f64) -> Result<(), String> {
         let c = self.controller.last_command();
-        let m = convert::status_msg(c, speed_rad_s, self.drop_counter);
+        let mut m = convert::status_msg(c, speed_rad_s, self.drop_counter);
+        m.recorder_fault = self.recorder.as_ref().is_some_and(|r| {
+            let st = r.status();
+            st.overflows.load(std::sync::atomic::Ordering::Relaxed) > 0
+                || st.write_errors.load(std::sync::atomic::Ordering::Relaxed) > 0
+        });
         self.send(&Message::Status(m))
     }
 

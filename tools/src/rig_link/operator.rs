@@ -325,12 +325,17 @@ impl<B: Bus> Operator<B> {
                 Step::Status => {
                     let st = self.wait_for(Duration::from_secs(2), |_, _| true)?;
                     format!(
-                        "status: {:?}{}, {:.0} rpm, alarms {}, drops {}",
+                        "status: {:?}{}, {:.0} rpm, alarms {}, drops {}{}",
                         convert::state_from_code(st.state),
                         if st.armed { " (armed)" } else { "" },
                         st.speed_rad_s / RPM,
                         amb_controller::AlarmFlags(st.alarms),
-                        st.drop_counter
+                        st.drop_counter,
+                        if st.recorder_fault {
+                            ", RECORDER FAULT (samples lost or not written)"
+                        } else {
+                            ""
+                        }
                     )
                 }
                 Step::WaitState {
