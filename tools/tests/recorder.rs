@@ -196,7 +196,8 @@ fn the_1750_hz_logger_of_003_from_a_10_khz_loop() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
-/// A real-time run whose controller gets `signal` 1.5 s in, during the 6 s record.
+/// A real-time run whose controller gets `signal` during the 6 s record, once the
+/// record has 200 kB on disk.
 fn signalled(signal: i32, tag: &str) -> (PathBuf, Value) {
     let dir = std::env::temp_dir().join(format!("amb-rec-{tag}-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
@@ -234,7 +235,14 @@ fn signalled(signal: i32, tag: &str) -> (PathBuf, Value) {
         .stdout(Stdio::null())
         .spawn()
         .unwrap();
-    std::thread::sleep(std::time::Duration::from_millis(1500));
+    // Signal once the record has several chunks on disk (whatever the machine's load).
+    let rec = dir.join("drop-000001.mcap");
+    let t0 = std::time::Instant::now();
+    while std::fs::metadata(&rec).map(|m| m.len()).unwrap_or(0) < 200_000
+        && t0.elapsed().as_secs() < 30
+    {
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
     // SAFETY: plain kill(2) of our own child.
     unsafe {
         libc::kill(c.id() as i32, signal);
@@ -262,7 +270,7 @@ fn sigterm_finalizes_the_open_record() {
     // Whole: the Python reader (seeking, needs the summary) reads it.
     let r = read(&dir.join("drop-000001.mcap"));
     let n = r["topics"]["/amb/position"]["count"].as_u64().unwrap();
-    assert!(n > 1000, "{n} samples");
+    assert!(n > 150, "{n} samples");
     assert_eq!(
         r["metadata"]["amb_hil.record_end"]["samples"],
         n.to_string()
@@ -297,9 +305,9 @@ fn after_sigkill_the_record_is_readable_up_to_its_last_chunk_and_recovers_whole(
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let r = read(&out);
     let n = r["topics"]["/amb/position"]["count"].as_u64().unwrap();
-    // 1.5 s into the run, the drop at about 0.3 s: over 1 s of samples at 1750 Hz, of
-    // which at most the last 64 KiB chunk is lost.
-    assert!(n > 1000, "{n} samples recovered");
+    // 200 kB were on disk (about 1 kB per sample): at most the last 64 KiB chunk and
+    // the unflushed buffer are lost.
+    assert!(n > 100, "{n} samples recovered");
     assert_eq!(r["metadata"]["amb_hil.record"]["trigger_cause"], "drop");
     assert_eq!(r["attachments"][0], "rig.toml");
     let _ = std::fs::remove_dir_all(&dir);
