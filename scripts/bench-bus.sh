@@ -6,7 +6,9 @@
 #      process (`amb sim --closed-loop`);
 #   3. real time over shared memory: the plant paced at the 10 kHz loop rate, the
 #      sample → command latency (plant sends sample k → command k received), against
-#      cyclictest at the same rate in the same run (right after, same machine state).
+#      cyclictest at the same rate in the same run (right after, same machine state);
+#   4. the same real-time run with the drop recorder on (10 kHz, every cycle recorded,
+#      a drop 0.15 s in): the latency with and without it.
 # The vcan figures come from the guest run (scripts/vcan-tests.sh → bench-vcan.json).
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -67,4 +69,28 @@ if n:
     print(f"ratio latency / cyclictest wake-up: p50 {lat[0]/1e3/max(c50,1):.2f}, p99 {lat[1]/1e3/max(c99,1):.2f}")
 else:
     print("cyclictest not available: no comparison")
+PY
+
+echo "== 4. real time with the drop recorder on (every cycle at 10 kHz)"
+DROP=tests/fixtures/expander-bus-drop-hold.toml
+REC=$(mktemp -d)
+$AMB controller $RIG --bus shm:rr-$$ --scenario $DROP --record "$REC" --record-rate 10000 --json > /tmp/amb-bench-rrc.json &
+$AMB plant $RIG --bus shm:rr-$$ --scenario $DROP --clock realtime --duration 5 --json > /tmp/amb-bench-rrp.json
+wait
+$AMB controller $RIG --bus shm:rn-$$ --scenario $DROP --json > /tmp/amb-bench-rnc.json &
+$AMB plant $RIG --bus shm:rn-$$ --scenario $DROP --clock realtime --duration 5 --json > /tmp/amb-bench-rnp.json
+wait
+rm -rf "$REC"
+python3 - <<'PY'
+import json
+for name, p, c in [("without recorder", "/tmp/amb-bench-rnp.json", "/tmp/amb-bench-rnc.json"),
+                   ("with recorder   ", "/tmp/amb-bench-rrp.json", "/tmp/amb-bench-rrc.json")]:
+    p = json.load(open(p)); c = json.load(open(c))
+    lat = p["latency_ns"]; comp = c["compute_ns"]
+    rec = c.get("recorder") or {}
+    extra = ""
+    if rec:
+        extra = f", {sum(r[2] for r in rec['records'])} samples recorded, {rec['overflows']} overflows"
+    print(f"{name}: latency p50 {lat[0]/1e3:.1f} µs, p99 {lat[1]/1e3:.1f} µs; controller step p50 {comp[0]} ns, p99 {comp[1]} ns; "
+          f"{p['missed_commands']} cycles without a fresh command{extra}")
 PY

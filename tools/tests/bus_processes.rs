@@ -396,34 +396,26 @@ fn bad_bus_input_is_refused_with_what_is_wrong() {
         err.contains("line 2") && err.contains("3 or 8 hex digits"),
         "{err}"
     );
-    // A faults file with a probability above 1.
-    let f = write_faults("bad", "loss = 1.5\n");
-    let o = amb(&[
-        "controller",
-        r,
-        "--bus",
-        "shm:bad-f",
-        "--faults",
-        f.to_str().unwrap(),
-    ])
-    .output()
-    .unwrap();
-    let err = String::from_utf8_lossy(&o.stderr);
-    assert!(err.contains("faults.loss = 1.5"), "{err}");
-    // An unknown key in it.
-    let f = write_faults("bad2", "los = 0.1\n");
-    let o = amb(&[
-        "controller",
-        r,
-        "--bus",
-        "shm:bad-g",
-        "--faults",
-        f.to_str().unwrap(),
-    ])
-    .output()
-    .unwrap();
-    let err = String::from_utf8_lossy(&o.stderr);
-    assert!(err.contains("unknown field `los`"), "{err}");
+    // Fault files: a probability above 1, an unknown key.
+    for (name, text, want) in [
+        ("bad", "loss = 1.5\n", "faults.loss = 1.5"),
+        ("bad2", "los = 0.1\n", "unknown field `los`"),
+    ] {
+        let f = write_faults(name, text);
+        let b = format!("shm:{name}");
+        let o = amb(&[
+            "controller",
+            r,
+            "--bus",
+            &b,
+            "--faults",
+            f.to_str().unwrap(),
+        ])
+        .output()
+        .unwrap();
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(err.contains(want), "{err}");
+    }
     // A [bus] profile that cannot carry the 10 kHz loop.
     let rig_text = std::fs::read_to_string(rig()).unwrap() + "\n[bus]\nchannels = 1\n";
     let rp = std::env::temp_dir().join(format!("amb-onebus-{}.toml", std::process::id()));

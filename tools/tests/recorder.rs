@@ -53,6 +53,22 @@ fn run(dir: &Path, bus: &str, extra: &[&str]) -> Value {
     serde_json::from_slice(&o.stdout).unwrap()
 }
 
+fn u64s(v: &Value) -> Vec<u64> {
+    v.as_array()
+        .unwrap()
+        .iter()
+        .map(|x| x.as_u64().unwrap())
+        .collect()
+}
+
+fn f64s(v: &Value) -> Vec<f64> {
+    v.as_array()
+        .unwrap()
+        .iter()
+        .map(|x| x.as_f64().unwrap())
+        .collect()
+}
+
 fn read(p: &Path) -> Value {
     let o = Command::new("python3")
         .arg(root().join("tests/python/read_record.py"))
@@ -116,18 +132,8 @@ fn a_drop_gives_one_record_with_exactly_its_pretrigger_window() {
     // every 5th loop cycle (10 kHz / 2 kHz), then the trigger at time zero.
     let tc: u64 = m["trigger_cycle"].as_str().unwrap().parse().unwrap();
     let tt: f64 = m["trigger_time_s"].as_str().unwrap().parse().unwrap();
-    let cycles: Vec<u64> = r["position_cycle"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|v| v.as_u64().unwrap())
-        .collect();
-    let times: Vec<f64> = r["position_t"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|v| v.as_f64().unwrap())
-        .collect();
+    let cycles: Vec<u64> = u64s(&r["position_cycle"]);
+    let times: Vec<f64> = f64s(&r["position_t"]);
     assert_eq!(cycles[200], tc);
     assert_eq!(times[200], tt);
     assert_eq!(cycles.len(), 500);
@@ -172,12 +178,7 @@ fn the_1750_hz_logger_of_003_from_a_10_khz_loop() {
     let r = read(&dir.join("drop-000001.mcap"));
     let m = &r["metadata"]["amb_hil.record"];
     let tt: f64 = m["trigger_time_s"].as_str().unwrap().parse().unwrap();
-    let times: Vec<f64> = r["position_t"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|v| v.as_f64().unwrap())
-        .collect();
+    let times: Vec<f64> = f64s(&r["position_t"]);
     let pre = m["pretrigger_samples"]
         .as_str()
         .unwrap()
@@ -336,18 +337,8 @@ fn replay_onto_a_bus_arrives_in_order_with_the_recorded_pacing() {
     );
     let f = dir.join("drop-000001.mcap");
     let recorded = read(&f);
-    let rec_cycles: Vec<u64> = recorded["position_cycle"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|v| v.as_u64().unwrap())
-        .collect();
-    let rec_t: Vec<f64> = recorded["position_t"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|v| v.as_f64().unwrap())
-        .collect();
+    let rec_cycles: Vec<u64> = u64s(&recorded["position_cycle"]);
+    let rec_t: Vec<f64> = f64s(&recorded["position_t"]);
     // Listen first (shared memory drops frames sent before a subscriber exists).
     let play_bus = format!("shm:rec-play2-{}", std::process::id());
     let mut rx = rig_io::transport::open(&play_bus, 9).unwrap();

@@ -144,6 +144,36 @@ impl Recorder {
     }
 }
 
+fn note_error(status: &RecorderStatus, e: String, errors: &mut Vec<String>) {
+    status.write_errors.fetch_add(1, Ordering::Relaxed);
+    if errors.len() < 20 {
+        errors.push(e);
+    }
+}
+
+/// After the window took a sample: count its error, and when a record was finished,
+/// count it and apply the retention limit.
+fn after_step(
+    r: Result<(), String>,
+    done_before: usize,
+    sink: &McapRecorder,
+    store: &Store,
+    status: &RecorderStatus,
+    removed: &mut Vec<u64>,
+    errors: &mut Vec<String>,
+) {
+    if let Err(e) = r {
+        note_error(status, e, errors);
+    }
+    if sink.finished.len() > done_before {
+        status.records.fetch_add(1, Ordering::Relaxed);
+        match store.enforce_retention() {
+            Ok(g) => removed.extend(g),
+            Err(e) => note_error(status, e, errors),
+        }
+    }
+}
+
 fn writer(
     mut rx: Consumer<RecordSample>,
     mut window: Window<RecordSample>,
@@ -156,12 +186,7 @@ fn writer(
     let mut errors: Vec<String> = Vec::new();
     let mut removed = Vec::new();
     let mut prev: Option<RecordSample> = None;
-    let fail = |e: String, errors: &mut Vec<String>| {
-        status.write_errors.fetch_add(1, Ordering::Relaxed);
-        if errors.len() < 20 {
-            errors.push(e);
-        }
-    };
+    let fail = |e: String, errors: &mut Vec<String>| note_error(&status, e, errors);
     loop {
         let Some(s) = rx.pop() else {
             if stop.load(Ordering::SeqCst) && rx.is_empty() {
@@ -193,28 +218,28 @@ fn writer(
         }
         let stopped = s.state == 0 && s.speed_rad_s.abs() < cfg.stopped_below_rad_s;
         let done_before = sink.finished.len();
-        if let Err(e) = window.push(s, trigger, stopped, &mut sink) {
-            fail(e, &mut errors);
-        }
-        if sink.finished.len() > done_before {
-            status.records.fetch_add(1, Ordering::Relaxed);
-            match store.enforce_retention() {
-                Ok(g) => removed.extend(g),
-                Err(e) => fail(e, &mut errors),
-            }
-        }
+        let r = window.push(s, trigger, stopped, &mut sink);
+        after_step(
+            r,
+            done_before,
+            &sink,
+            &store,
+            &status,
+            &mut removed,
+            &mut errors,
+        );
     }
     let done_before = sink.finished.len();
-    if let Err(e) = window.close("the run ended", &mut sink) {
-        fail(e, &mut errors);
-    }
-    if sink.finished.len() > done_before {
-        status.records.fetch_add(1, Ordering::Relaxed);
-        match store.enforce_retention() {
-            Ok(g) => removed.extend(g),
-            Err(e) => fail(e, &mut errors),
-        }
-    }
+    let r = window.close("the run ended", &mut sink);
+    after_step(
+        r,
+        done_before,
+        &sink,
+        &store,
+        &status,
+        &mut removed,
+        &mut errors,
+    );
     RecorderSummary {
         records: sink
             .finished
