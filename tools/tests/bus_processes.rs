@@ -302,6 +302,8 @@ fn operator_commands_come_from_a_third_process_and_only_the_operator_node_is_obe
         sc,
         "--clock",
         "realtime",
+        "--amp-timeout",
+        "0.02",
         "--json",
     ]);
     // Refused before arming, with the supervisor's reason.
