@@ -2,11 +2,10 @@
 //! operator command and a refusal look like on the bus. Numbering of states, commands,
 //! patterns and refusal reasons is part of the protocol (docs/can-protocol.md).
 
-use crate::layout::{self, to_phys, to_raw};
 use crate::message::{
     CommandMsg, OperatorAckMsg, OperatorCmdMsg, SensorMsg, StatusMsg, AXES, PLANES,
 };
-use amb_controller::layout::{AxisMask, MAX_AXES, MAX_SENSOR_PLANES};
+use amb_controller::layout::{MAX_AXES, MAX_SENSOR_PLANES};
 use amb_controller::supervisor::RefusalReason;
 use amb_controller::{
     BearingAxis, Command, DropPattern, OperatorCommand, Refusal, SensorSample, State,
@@ -82,14 +81,6 @@ pub fn status_msg(c: &Command, speed_rad_s: f64, drop_counter: u8) -> StatusMsg 
         saturated: c.saturated.0,
         drop_counter,
         recorder_fault: false,
-    }
-}
-
-/// A physical value as the wire carries it (rounded to the signal's LSB, saturated).
-pub fn quantize(l: &layout::MessageLayout, signal: &str, v: f64) -> f64 {
-    match l.signal(signal) {
-        Some(s) => to_phys(s, to_raw(s, v).0),
-        None => v,
     }
 }
 
@@ -296,11 +287,6 @@ pub fn ack_msg(
         a.value_b = y;
     }
     a
-}
-
-/// Enable mask from the wire.
-pub fn mask(m: u8) -> AxisMask {
-    AxisMask(m & 0x1F)
 }
 
 #[cfg(test)]

@@ -120,10 +120,6 @@ impl McapRecorder {
         self.next = Some((number, path.to_path_buf()));
     }
 
-    pub fn is_open(&self) -> bool {
-        self.open.is_some()
-    }
-
     fn put<T: Serialize>(&mut self, k: usize, t_s: f64, m: &T) -> Result<(), String> {
         let Some(o) = self.open.as_mut() else {
             return Ok(());

@@ -193,19 +193,3 @@ impl Bus for CanBus {
         &self.name
     }
 }
-
-/// Create vcan interfaces (needs CAP_NET_ADMIN and the vcan module): for test set-ups.
-pub fn create_vcan(name: &str) -> Result<(), BusError> {
-    let i = socketcan::CanInterface::create_vcan(name, None)
-        .map_err(|e| BusError::Setup(format!("create vcan: {e}"), name.to_string()))?;
-    i.bring_up()
-        .map_err(|e| BusError::Setup(format!("bring up: {e}"), name.to_string()))
-}
-
-/// Which messages travel on which channel (for documentation and the load check).
-pub fn channel_of_sender(s: Sender) -> usize {
-    match s {
-        Sender::Rig => 0,
-        _ => 1,
-    }
-}

@@ -453,9 +453,3 @@ impl<B: Bus> PlantNode<B> {
         Ok(s)
     }
 }
-
-/// The digest the in-process closed loop computes for the same run (for the
-/// lockstep bit-identity check).
-pub fn in_process_digest(cl: &crate::closed_loop::ClosedLoop) -> String {
-    format!("{:016x}", cl.link_digest().0)
-}
