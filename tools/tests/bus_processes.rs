@@ -328,7 +328,7 @@ fn operator_commands_come_from_a_third_process_and_only_the_operator_node_is_obe
         "--bus",
         &b,
         "--exec",
-        "arm; levitate; wait levitated within 3; status; drop all; wait dropped within 2",
+        "wait ready within 10; arm; levitate; wait levitated within 3; status; drop all; wait dropped within 2",
     ])
     .output()
     .unwrap();

@@ -9,7 +9,9 @@
 //! `wait <state>` (`landed`, `levitating`, `levitated`, `spinning`, `dropped`,
 //! `coast-down`, `e-stop`; `stopped` = landed after a coast-down), `wait speed <rpm>`
 //! (|speed| within 1 % or 10 rpm), each `wait` optionally followed by `within <s>`
-//! (default 120 s, wall), and `sleep <s>`.
+//! (default 120 s, wall), `wait ready` (the controller is receiving sensor samples:
+//! its heartbeat's cycle count runs; a levitate before that is refused because the
+//! speed is unknown), and `sleep <s>`.
 
 use amb_controller::{BearingAxis, DropPattern, OperatorCommand, State};
 use rig_io::codec::{Decoder, Encoder, Frames, Shape};
@@ -32,6 +34,9 @@ pub enum Step {
     },
     WaitSpeed {
         rpm: f64,
+        within_s: f64,
+    },
+    WaitReady {
         within_s: f64,
     },
     Sleep(f64),
@@ -136,9 +141,12 @@ pub fn parse_script(text: &str) -> Result<Vec<Step>, String> {
                 rpm: num(t.get(2), "speed (rpm)", cmd)?,
                 within_s: within(t.get(3..).unwrap_or(&[]))?,
             },
+            "wait" if t.len() >= 2 && t[1] == "ready" => Step::WaitReady {
+                within_s: within(&t[2..])?,
+            },
             "wait" if t.len() >= 2 => {
                 let (state, stopped) = parse_state(t[1]).ok_or_else(|| {
-                    format!("`{cmd}`: unknown state `{}` (landed, levitated, spinning, dropped, coast-down, e-stop, stopped, or speed <rpm>)", t[1])
+                    format!("`{cmd}`: unknown state `{}` (landed, levitated, spinning, dropped, coast-down, e-stop, stopped, ready, or speed <rpm>)", t[1])
                 })?;
                 Step::WaitState {
                     state,
@@ -366,6 +374,12 @@ impl<B: Bus> Operator<B> {
                         .map_err(|e| format!("step {i}: wait speed {rpm}: {e}"))?;
                     format!("speed {:.0} rpm", st.speed_rad_s / RPM)
                 }
+                Step::WaitReady { within_s } => {
+                    let st = self
+                        .wait_for(Duration::from_secs_f64(*within_s), |s, _| s.cycle > 0)
+                        .map_err(|e| format!("step {i}: wait ready: {e}"))?;
+                    format!("controller ready at cycle {}", st.cycle)
+                }
                 Step::Sleep(s) => {
                     let end = Instant::now() + Duration::from_secs_f64(*s);
                     while Instant::now() < end {
@@ -397,7 +411,12 @@ mod tests {
                 }
             })
         );
+        assert_eq!(
+            parse_script("wait ready within 4").unwrap(),
+            vec![Step::WaitReady { within_s: 4.0 }]
+        );
         for (bad, word) in [
+            ("wait ready within 0", "positive"),
             ("spin", "spin"),
             ("spin fast", "fast"),
             ("drop amb 0 z", "axis `z`"),
