@@ -377,6 +377,13 @@ pub enum Event {
     LiftOffSaturation {
         axis: usize,
     },
+    /// An operator command arrived since the last step (accepted or refused): the
+    /// controller's inputs besides the samples, so that a log of samples and these
+    /// events replays the controller exactly (`amb replay --controller`).
+    CommandReceived {
+        command: OperatorCommand,
+        accepted: bool,
+    },
 }
 
 /// Most events one cycle reports; more are counted in [`EventLog::lost`].
@@ -652,6 +659,15 @@ impl Supervisor {
 
     /// Apply an operator command now (its events appear in the next cycle's output).
     pub fn command(&mut self, command: OperatorCommand) -> Result<(), Refusal> {
+        let r = self.apply_command(command);
+        self.pending.push(Event::CommandReceived {
+            command,
+            accepted: r.is_ok(),
+        });
+        r
+    }
+
+    fn apply_command(&mut self, command: OperatorCommand) -> Result<(), Refusal> {
         use State::*;
         let state = self.state;
         let refuse = |reason| {

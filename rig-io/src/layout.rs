@@ -673,8 +673,44 @@ pub const OPERATOR_ACK: MessageLayout = MessageLayout {
     ],
 };
 
+/// Contact-force LSB, N (0.1 N; 1.68 MN in 24 bits unsigned).
+pub const FORCE_LSB_N: f64 = 0.1;
+/// Penetration LSB, m (1 nm; ±8.4 mm in 24 bits).
+pub const PENETRATION_LSB_M: f64 = 1e-9;
+/// Truth speed LSB, rad/s (±83 900 rad/s in 24 bits: planetary rollers spin several
+/// times faster than the rotor).
+pub const TRUTH_SPEED_LSB_RAD_S: f64 = 0.01;
+
+/// Co-simulation only: a real rig has no truth channels, so this message is not in
+/// the bus-load check of a rig's bus profile.
+pub const PLANT_TRUTH: MessageLayout = MessageLayout {
+    name: "PlantTruth",
+    fd_id: 0x380,
+    classic_id: 0x780,
+    payload_len: 42,
+    sender: Sender::Rig,
+    comment: "Co-simulated plant only: one backup bearing's contact truth per cycle, for the drop recorder.",
+    signals: &[
+        int("Bearing", 0, 8, false, 1.0, "", "backup bearing index"),
+        int("Units", 1, 8, false, 1.0, "", "planetary units reported (0 for rolling bearings and bushings)"),
+        int("Cycle", 2, 32, false, 1.0, "", "cycle of the sensor sample this truth belongs to"),
+        int("NormalForce", 6, 24, false, FORCE_LSB_N, "N", "resultant normal contact force"),
+        int("TangentialForce", 9, 24, false, FORCE_LSB_N, "N", "resultant friction force"),
+        int("Penetration", 12, 24, true, PENETRATION_LSB_M, "m", "penetration into the bearing (0 out of contact)"),
+        int("RaceSpeed", 15, 24, true, TRUTH_SPEED_LSB_RAD_S, "rad/s", "inner race (sleeve) speed"),
+        int("UnitForce0", 18, 24, false, FORCE_LSB_N, "N", "planetary unit 0 normal force"),
+        int("UnitForce1", 21, 24, false, FORCE_LSB_N, "N", "planetary unit 1 normal force"),
+        int("UnitForce2", 24, 24, false, FORCE_LSB_N, "N", "planetary unit 2 normal force"),
+        int("UnitForce3", 27, 24, false, FORCE_LSB_N, "N", "planetary unit 3 normal force"),
+        int("RollerSpeed0", 30, 24, true, TRUTH_SPEED_LSB_RAD_S, "rad/s", "planetary unit 0 roller speed"),
+        int("RollerSpeed1", 33, 24, true, TRUTH_SPEED_LSB_RAD_S, "rad/s", "planetary unit 1 roller speed"),
+        int("RollerSpeed2", 36, 24, true, TRUTH_SPEED_LSB_RAD_S, "rad/s", "planetary unit 2 roller speed"),
+        int("RollerSpeed3", 39, 24, true, TRUTH_SPEED_LSB_RAD_S, "rad/s", "planetary unit 3 roller speed"),
+    ],
+};
+
 /// Every message, in id order.
-pub const MESSAGES: [&MessageLayout; 7] = [
+pub const MESSAGES: [&MessageLayout; 8] = [
     &ALARM,
     &SENSOR,
     &COMMAND,
@@ -682,6 +718,7 @@ pub const MESSAGES: [&MessageLayout; 7] = [
     &OPERATOR_COMMAND,
     &OPERATOR_ACK,
     &STATUS,
+    &PLANT_TRUTH,
 ];
 
 /// Write `raw` into the payload (two's complement, little-endian).

@@ -102,6 +102,31 @@ pub struct OperatorAckMsg {
     pub value_b: f64,
 }
 
+/// One backup bearing's truth (co-simulated plant → recorder), see
+/// [`layout::PLANT_TRUTH`].
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct TruthMsg {
+    pub bearing: u8,
+    pub units: u8,
+    pub cycle: u32,
+    pub normal_force_n: f64,
+    pub tangential_force_n: f64,
+    pub penetration_m: f64,
+    pub race_speed_rad_s: f64,
+    pub unit_force_n: [f64; TRUTH_UNITS],
+    pub roller_speed_rad_s: [f64; TRUTH_UNITS],
+}
+
+/// Planetary units per bearing on the wire.
+pub const TRUTH_UNITS: usize = 4;
+const UNIT_FORCES: [&str; TRUTH_UNITS] = ["UnitForce0", "UnitForce1", "UnitForce2", "UnitForce3"];
+const ROLLER_SPEEDS: [&str; TRUTH_UNITS] = [
+    "RollerSpeed0",
+    "RollerSpeed1",
+    "RollerSpeed2",
+    "RollerSpeed3",
+];
+
 /// Any message.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Message {
@@ -112,10 +137,11 @@ pub enum Message {
     Alarm(AlarmMsg),
     OperatorCommand(OperatorCmdMsg),
     OperatorAck(OperatorAckMsg),
+    Truth(TruthMsg),
 }
 
 /// Index of each message kind (for per-kind counters).
-pub const KINDS: usize = 7;
+pub const KINDS: usize = 8;
 
 impl Message {
     pub fn layout(&self) -> &'static MessageLayout {
@@ -127,6 +153,7 @@ impl Message {
             Message::Alarm(_) => &layout::ALARM,
             Message::OperatorCommand(_) => &layout::OPERATOR_COMMAND,
             Message::OperatorAck(_) => &layout::OPERATOR_ACK,
+            Message::Truth(_) => &layout::PLANT_TRUTH,
         }
     }
 
@@ -230,6 +257,19 @@ impl Message {
                 w.put("ValueA", m.value_a);
                 w.put("ValueB", m.value_b);
             }
+            Message::Truth(m) => {
+                w.int("Bearing", m.bearing as i64);
+                w.int("Units", m.units as i64);
+                w.int("Cycle", m.cycle as i64);
+                w.put("NormalForce", m.normal_force_n);
+                w.put("TangentialForce", m.tangential_force_n);
+                w.put("Penetration", m.penetration_m);
+                w.put("RaceSpeed", m.race_speed_rad_s);
+                for k in 0..TRUTH_UNITS {
+                    w.put(UNIT_FORCES[k], m.unit_force_n[k]);
+                    w.put(ROLLER_SPEEDS[k], m.roller_speed_rad_s[k]);
+                }
+            }
         }
         w.sat
     }
@@ -325,6 +365,23 @@ impl Message {
                     axis: r.int("Axis") as u8,
                     value: r.flag("HasValue").then(|| r.get("Value")),
                 })
+            }
+            id if id == layout::PLANT_TRUTH.fd_id => {
+                let mut m = TruthMsg {
+                    bearing: r.int("Bearing") as u8,
+                    units: r.int("Units") as u8,
+                    cycle: r.int("Cycle") as u32,
+                    normal_force_n: r.get("NormalForce"),
+                    tangential_force_n: r.get("TangentialForce"),
+                    penetration_m: r.get("Penetration"),
+                    race_speed_rad_s: r.get("RaceSpeed"),
+                    ..TruthMsg::default()
+                };
+                for k in 0..TRUTH_UNITS {
+                    m.unit_force_n[k] = r.get(UNIT_FORCES[k]);
+                    m.roller_speed_rad_s[k] = r.get(ROLLER_SPEEDS[k]);
+                }
+                Message::Truth(m)
             }
             _ => Message::OperatorAck(OperatorAckMsg {
                 dest_node: r.int("DestNode") as u8,

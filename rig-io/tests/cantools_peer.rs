@@ -267,6 +267,41 @@ fn operator_ack(i: u32) -> Case {
     )
 }
 
+fn truth(i: u32) -> Case {
+    let f = i as f64;
+    let m = TruthMsg {
+        bearing: i as u8,
+        units: 3,
+        cycle: 4_000_000_000 - i,
+        normal_force_n: 1_677_721.5 - 1234.5 * f,
+        tangential_force_n: 0.1 * f,
+        penetration_m: -8.388608e-3 + 1e-6 * f,
+        race_speed_rad_s: 3141.59 - 83_886.08 * f / 3.0,
+        unit_force_n: [12.3, 45_678.9, 0.0, 1.1 * f],
+        roller_speed_rad_s: [-83_886.08, 15_707.96, 0.01 * f, 83_886.07],
+    };
+    (
+        Message::Truth(m),
+        vec![
+            ("Bearing", m.bearing as f64),
+            ("Units", m.units as f64),
+            ("Cycle", m.cycle as f64),
+            ("NormalForce", m.normal_force_n),
+            ("TangentialForce", m.tangential_force_n),
+            ("Penetration", m.penetration_m),
+            ("RaceSpeed", m.race_speed_rad_s),
+            ("UnitForce0", m.unit_force_n[0]),
+            ("UnitForce1", m.unit_force_n[1]),
+            ("UnitForce2", m.unit_force_n[2]),
+            ("UnitForce3", m.unit_force_n[3]),
+            ("RollerSpeed0", m.roller_speed_rad_s[0]),
+            ("RollerSpeed1", m.roller_speed_rad_s[1]),
+            ("RollerSpeed2", m.roller_speed_rad_s[2]),
+            ("RollerSpeed3", m.roller_speed_rad_s[3]),
+        ],
+    )
+}
+
 /// Three rounds of every kind.
 fn cases() -> Vec<Case> {
     let mut v = Vec::new();
@@ -278,6 +313,7 @@ fn cases() -> Vec<Case> {
         v.push(operator_command(i));
         v.push(operator_ack(i));
         v.push(status(i));
+        v.push(truth(i));
     }
     v
 }

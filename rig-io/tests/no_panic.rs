@@ -67,7 +67,16 @@ fn random_f64(r: &mut Rng) -> f64 {
 
 fn random_message(r: &mut Rng) -> Message {
     let u8_ = |r: &mut Rng| r.next_u64() as u8;
-    match r.next_u64() % 7 {
+    match r.next_u64() % 8 {
+        6 => Message::Truth(TruthMsg {
+            bearing: u8_(r),
+            units: u8_(r),
+            cycle: r.next_u64() as u32,
+            normal_force_n: random_f64(r),
+            penetration_m: random_f64(r),
+            roller_speed_rad_s: [random_f64(r); 4],
+            ..TruthMsg::default()
+        }),
         0 => Message::Sensor(SensorMsg {
             cycle: r.next_u64() as u32,
             radial_m: [

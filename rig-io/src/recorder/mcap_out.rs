@@ -8,7 +8,8 @@
 //! `trigger_time_s` in the metadata (the trigger sample). Chunks are small (64 KiB) so
 //! that a file whose writer was killed is readable up to its last chunk.
 
-use super::sample::RecordSample;
+use super::inputs::{CommandRecord, COMMAND_SCHEMA};
+use super::sample::{RecordSample, TRUTH_UNITS};
 use super::window::{RecordSink, TriggerCause};
 use mcap::records::{MessageHeader, Metadata};
 use mcap::{Attachment, WriteOptions, Writer};
@@ -19,6 +20,8 @@ use std::io::BufWriter;
 use std::path::{Path, PathBuf};
 
 const AXES_SCHEMA: &str = r#"{"type":"object","properties":{"t_s":{"type":"number"},"cycle":{"type":"integer"},"values":{"type":"array","items":{"type":"number"}}},"required":["t_s","cycle","values"]}"#;
+const SENSOR_SCHEMA: &str = r#"{"type":"object","properties":{"t_s":{"type":"number"},"cycle":{"type":"integer"},"values":{"type":"array","items":{"type":"number"}},"axial_m":{"type":"number"},"valid":{"type":"integer"}},"required":["t_s","cycle","values"]}"#;
+const TRUTH_SCHEMA: &str = r#"{"type":"object","properties":{"t_s":{"type":"number"},"cycle":{"type":"integer"},"normal_force_n":{"type":"array","items":{"type":"number"}},"tangential_force_n":{"type":"array","items":{"type":"number"}},"penetration_m":{"type":"array","items":{"type":"number"}},"race_speed_rad_s":{"type":"array","items":{"type":"number"}},"unit_force_n":{"type":"array","items":{"type":"array","items":{"type":"number"}}},"roller_speed_rad_s":{"type":"array","items":{"type":"array","items":{"type":"number"}}}},"required":["t_s","cycle","normal_force_n","race_speed_rad_s"]}"#;
 const SPEED_SCHEMA: &str = r#"{"type":"object","properties":{"t_s":{"type":"number"},"cycle":{"type":"integer"},"speed_rad_s":{"type":"number"}},"required":["t_s","cycle","speed_rad_s"]}"#;
 const STATE_SCHEMA: &str = r#"{"type":"object","properties":{"t_s":{"type":"number"},"cycle":{"type":"integer"},"state":{"type":"string"},"armed":{"type":"boolean"},"enable_mask":{"type":"integer"},"amp_enabled":{"type":"integer"},"alarms":{"type":"integer"}},"required":["t_s","cycle","state","enable_mask","amp_enabled","alarms"]}"#;
 const EVENT_SCHEMA: &str = r#"{"type":"object","properties":{"t_s":{"type":"number"},"cycle":{"type":"integer"},"kind":{"type":"string"},"text":{"type":"string"}},"required":["t_s","cycle","kind","text"]}"#;
@@ -42,6 +45,27 @@ struct Axes<'a> {
     t_s: f64,
     cycle: u64,
     values: &'a [f64],
+}
+
+#[derive(Serialize)]
+struct Sensor<'a> {
+    t_s: f64,
+    cycle: u64,
+    values: &'a [f64],
+    axial_m: f64,
+    valid: u8,
+}
+
+#[derive(Serialize)]
+struct Truth<'a> {
+    t_s: f64,
+    cycle: u64,
+    normal_force_n: &'a [f64],
+    tangential_force_n: &'a [f64],
+    penetration_m: &'a [f64],
+    race_speed_rad_s: &'a [f64],
+    unit_force_n: &'a [&'a [f64]],
+    roller_speed_rad_s: &'a [&'a [f64]],
 }
 
 #[derive(Serialize)]
@@ -83,10 +107,14 @@ fn state_name(c: u8) -> &'static str {
     }
 }
 
+/// position, sensor, current command, current measured, speed, state, events,
+/// commands, plant truth.
+const CHANNELS: usize = 9;
+
 struct Open {
     w: Writer<BufWriter<File>>,
     path: PathBuf,
-    ch: [u16; 7],
+    ch: [u16; CHANNELS],
     seq: u32,
     last_state: Option<(u8, u8)>,
     samples: u64,
@@ -161,12 +189,48 @@ impl McapRecorder {
         self.put(
             1,
             t,
-            &Axes {
+            &Sensor {
                 t_s: t,
                 cycle: c,
                 values: &sensors[..2 * np],
+                axial_m: s.axial_m,
+                valid: s.valid,
             },
         )?;
+        for (cmd, ok) in s.commands.iter().flatten() {
+            self.put(7, t, &CommandRecord::new(t, c, *cmd, *ok))?;
+        }
+        if s.commands_lost > 0 {
+            let text = format!("{} operator commands not recorded", s.commands_lost);
+            self.event(s, "commands-lost", &text)?;
+        }
+        if let Some(truth) = &s.truth {
+            let nb = (s.truth_bearings as usize).min(truth.len());
+            let mut f = [[0.0; 4]; 4];
+            for (b, tr) in truth[..nb].iter().enumerate() {
+                f[0][b] = tr.normal_force_n;
+                f[1][b] = tr.tangential_force_n;
+                f[2][b] = tr.penetration_m;
+                f[3][b] = tr.race_speed_rad_s;
+            }
+            let uf: [&[f64]; 2] = [&truth[0].unit_force_n, &truth[1].unit_force_n];
+            let ur: [&[f64]; 2] = [&truth[0].roller_speed_rad_s, &truth[1].roller_speed_rad_s];
+            debug_assert_eq!(uf[0].len(), TRUTH_UNITS);
+            self.put(
+                8,
+                t,
+                &Truth {
+                    t_s: t,
+                    cycle: c,
+                    normal_force_n: &f[0][..nb],
+                    tangential_force_n: &f[1][..nb],
+                    penetration_m: &f[2][..nb],
+                    race_speed_rad_s: &f[3][..nb],
+                    unit_force_n: &uf[..nb],
+                    roller_speed_rad_s: &ur[..nb],
+                },
+            )?;
+        }
         self.put(
             2,
             t,
@@ -284,6 +348,15 @@ impl McapRecorder {
         let se = w
             .add_schema("amb_hil.Event", js, EVENT_SCHEMA.as_bytes())
             .map_err(e)?;
+        let sn = w
+            .add_schema("amb_hil.SensorSample", js, SENSOR_SCHEMA.as_bytes())
+            .map_err(e)?;
+        let sc = w
+            .add_schema("amb_hil.OperatorCommand", js, COMMAND_SCHEMA.as_bytes())
+            .map_err(e)?;
+        let st = w
+            .add_schema("amb_hil.BearingTruth", js, TRUTH_SCHEMA.as_bytes())
+            .map_err(e)?;
         let mut axes_meta = BTreeMap::new();
         axes_meta.insert("axes".to_string(), self.info.axis_names.join(","));
         let mut plane_meta = BTreeMap::new();
@@ -298,7 +371,7 @@ impl McapRecorder {
         let ch = [
             w.add_channel(sa, "/amb/position", "json", &axes_meta)
                 .map_err(e)?,
-            w.add_channel(sa, "/amb/sensor", "json", &plane_meta)
+            w.add_channel(sn, "/amb/sensor", "json", &plane_meta)
                 .map_err(e)?,
             w.add_channel(sa, "/amb/current_command", "json", &axes_meta)
                 .map_err(e)?,
@@ -307,6 +380,10 @@ impl McapRecorder {
             w.add_channel(sv, "/amb/speed", "json", &none).map_err(e)?,
             w.add_channel(ss, "/amb/state", "json", &none).map_err(e)?,
             w.add_channel(se, "/amb/events", "json", &none).map_err(e)?,
+            w.add_channel(sc, "/amb/commands", "json", &none)
+                .map_err(e)?,
+            w.add_channel(st, "/plant/bearing_truth", "json", &none)
+                .map_err(e)?,
         ];
         let mut meta = BTreeMap::new();
         let i = &self.info;

@@ -5,14 +5,16 @@
 //! |---|---|
 //! | [`handoff`] | lock-free single-producer single-consumer ring from the loop thread to the writer |
 //! | [`store`] | record folder: drop counter that survives restarts, retention of the last N |
-//! | [`sample`] | one recorded cycle, `Copy` |
+//! | [`sample`] | one recorded cycle, `Copy`: every input of the controller's step, its outputs, plant truth |
+//! | [`inputs`] | operator commands in a record, exactly recoverable |
 //! | [`mcap_out`] | a record as an MCAP file: JSON-Schema channels, metadata, the rig attached, small chunks |
 //! | [`recover`] | read a record back, also a truncated one; rewrite what is readable |
-//! | [`replay`] | the sensor stream of a record, for `amb replay --to-bus` |
+//! | [`replay`] | a record read back: the controller's inputs and outputs per cycle, truth |
 //! | [`run`] | the loop's handle (decimation, events carried, never blocks) and the writer thread |
 //! | [`window`] | the pretrigger ring, triggers, fixed-length or until-stopped records |
 
 pub mod handoff;
+pub mod inputs;
 pub mod mcap_out;
 pub mod recover;
 pub mod replay;

@@ -55,6 +55,8 @@ pub struct Recorder {
     tx: Producer<RecordSample>,
     ratio: f64,
     carried: (u8, u8),
+    /// Commands of skipped cycles (only `commands`/`commands_lost` are used).
+    carried_commands: RecordSample,
     stop: Arc<AtomicBool>,
     status: Arc<RecorderStatus>,
     thread: Option<JoinHandle<RecorderSummary>>,
@@ -91,6 +93,7 @@ impl Recorder {
             tx,
             ratio,
             carried: (0, 0),
+            carried_commands: RecordSample::default(),
             stop,
             status,
             thread: Some(thread),
@@ -110,6 +113,15 @@ impl Recorder {
     pub fn offer(&mut self, s: &RecordSample) -> bool {
         self.carried.0 |= s.events;
         self.carried.1 |= s.alarm_raised;
+        // Commands of a skipped cycle go with the next recorded sample: a decimated
+        // record still holds every operator input (at the cycle it was recorded).
+        for (c, ok) in s.commands.iter().flatten() {
+            self.carried_commands.add_command(*c, *ok);
+        }
+        self.carried_commands.commands_lost = self
+            .carried_commands
+            .commands_lost
+            .saturating_add(s.commands_lost);
         let n = |c: u64| (c as f64 * self.ratio).floor();
         if s.cycle > 0 && n(s.cycle) == n(s.cycle - 1) {
             return true;
@@ -117,10 +129,13 @@ impl Recorder {
         let mut r = *s;
         r.events = self.carried.0;
         r.alarm_raised = self.carried.1;
+        r.commands = self.carried_commands.commands;
+        r.commands_lost = self.carried_commands.commands_lost;
         if !self.tx.push(&r) {
             return false;
         }
         self.carried = (0, 0);
+        self.carried_commands = RecordSample::default();
         true
     }
 

@@ -1,11 +1,41 @@
 //! One recorded sample: what the controller saw and did in a cycle (`Copy`, fixed
-//! size, so that the loop hands it over without allocating).
+//! size, so that the loop hands it over without allocating). Together with the
+//! operator commands it received, the sample is every input of the controller's step,
+//! so that a record replays the controller exactly (`amb replay --controller`).
 
 use amb_controller::layout::{MAX_AXES, MAX_SENSOR_PLANES};
+use amb_controller::OperatorCommand;
 
 /// Event bits of a sample.
 pub const EV_DROP: u8 = 1;
 pub const EV_ALARM: u8 = 2;
+
+/// Bits of [`RecordSample::valid`]: plane j axis k at bit 2j + k, then these.
+pub const VALID_AXIAL: u8 = 1 << 4;
+pub const VALID_SPEED: u8 = 1 << 5;
+
+/// Most operator commands recorded with one sample (more in a 100 µs cycle would be a
+/// flood; they are counted in `commands_lost`).
+pub const MAX_SAMPLE_COMMANDS: usize = 4;
+
+/// Backup bearings and planetary units per bearing whose truth a record carries.
+pub const TRUTH_BEARINGS: usize = 2;
+pub const TRUTH_UNITS: usize = 4;
+
+/// The co-simulated plant's truth for one backup bearing (the `PlantTruth` frames).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct BearingTruth {
+    /// Resultant normal and tangential contact force, N.
+    pub normal_force_n: f64,
+    pub tangential_force_n: f64,
+    /// Penetration of the rotor into the bearing (0 out of contact), m.
+    pub penetration_m: f64,
+    /// Inner race (sleeve) speed, rad/s.
+    pub race_speed_rad_s: f64,
+    /// Planetary units: normal force and roller speed per unit (0 for other bearings).
+    pub unit_force_n: [f64; TRUTH_UNITS],
+    pub roller_speed_rad_s: [f64; TRUTH_UNITS],
+}
 
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct RecordSample {
@@ -15,6 +45,10 @@ pub struct RecordSample {
     pub time_s: f64,
     /// Sensor readings per plane in sensor axes, m.
     pub sensor_m: [[f64; 2]; MAX_SENSOR_PLANES],
+    /// Axial sensor reading, m.
+    pub axial_m: f64,
+    /// Channel validity the sensor frame reported (`VALID_*`, plane bits).
+    pub valid: u8,
     /// Position per control axis in bearing axes, m.
     pub position_m: [f64; MAX_AXES],
     /// Commanded control current per axis, A.
@@ -32,4 +66,21 @@ pub struct RecordSample {
     /// `EV_*` bits of this cycle; `alarm_raised` the flags raised.
     pub events: u8,
     pub alarm_raised: u8,
+    /// Operator commands received before this cycle's step, and whether accepted.
+    pub commands: [Option<(OperatorCommand, bool)>; MAX_SAMPLE_COMMANDS],
+    pub commands_lost: u8,
+    /// Plant truth for this cycle, when a co-simulated plant sends it.
+    pub truth: Option<[BearingTruth; TRUTH_BEARINGS]>,
+    /// Bearings the truth covers.
+    pub truth_bearings: u8,
+}
+
+impl RecordSample {
+    /// Record a received command (counted in `commands_lost` when full).
+    pub fn add_command(&mut self, c: OperatorCommand, accepted: bool) {
+        match self.commands.iter_mut().find(|x| x.is_none()) {
+            Some(slot) => *slot = Some((c, accepted)),
+            None => self.commands_lost = self.commands_lost.saturating_add(1),
+        }
+    }
 }

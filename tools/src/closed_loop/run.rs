@@ -570,6 +570,10 @@ pub fn event_text(e: &Event) -> (&'static str, String) {
         Event::BrakeReleased => ("brake-released", String::new()),
         Event::SamplesMissed { count } => ("samples-missed", format!("{count}")),
         Event::LiftOffSaturation { axis } => ("lift-off-saturation", format!("axis {axis}")),
+        Event::CommandReceived { command, accepted } => (
+            "command",
+            format!("{command:?}{}", if accepted { "" } else { " (refused)" }),
+        ),
     }
 }
 
