@@ -687,7 +687,7 @@ pub const PLANT_TRUTH: MessageLayout = MessageLayout {
     name: "PlantTruth",
     fd_id: 0x380,
     classic_id: 0x780,
-    payload_len: 42,
+    payload_len: 48,
     sender: Sender::Rig,
     comment: "Co-simulated plant only: one backup bearing's contact truth per cycle, for the drop recorder.",
     signals: &[
@@ -706,6 +706,8 @@ pub const PLANT_TRUTH: MessageLayout = MessageLayout {
         int("RollerSpeed1", 33, 24, true, TRUTH_SPEED_LSB_RAD_S, "rad/s", "planetary unit 1 roller speed"),
         int("RollerSpeed2", 36, 24, true, TRUTH_SPEED_LSB_RAD_S, "rad/s", "planetary unit 2 roller speed"),
         int("RollerSpeed3", 39, 24, true, TRUTH_SPEED_LSB_RAD_S, "rad/s", "planetary unit 3 roller speed"),
+        int("X", 42, 24, true, POSITION_LSB_M, "m", "rotor centre relative to the bearing centre, plant frame"),
+        int("Y", 45, 24, true, POSITION_LSB_M, "m", "rotor centre relative to the bearing centre, plant frame (y up)"),
     ],
 };
 

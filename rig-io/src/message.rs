@@ -115,6 +115,9 @@ pub struct TruthMsg {
     pub race_speed_rad_s: f64,
     pub unit_force_n: [f64; TRUTH_UNITS],
     pub roller_speed_rad_s: [f64; TRUTH_UNITS],
+    /// Rotor centre relative to the bearing centre, plant frame (y up), m.
+    pub x_m: f64,
+    pub y_m: f64,
 }
 
 /// Planetary units per bearing on the wire.
@@ -265,6 +268,8 @@ impl Message {
                 w.put("TangentialForce", m.tangential_force_n);
                 w.put("Penetration", m.penetration_m);
                 w.put("RaceSpeed", m.race_speed_rad_s);
+                w.put("X", m.x_m);
+                w.put("Y", m.y_m);
                 for k in 0..TRUTH_UNITS {
                     w.put(UNIT_FORCES[k], m.unit_force_n[k]);
                     w.put(ROLLER_SPEEDS[k], m.roller_speed_rad_s[k]);
@@ -375,6 +380,8 @@ impl Message {
                     tangential_force_n: r.get("TangentialForce"),
                     penetration_m: r.get("Penetration"),
                     race_speed_rad_s: r.get("RaceSpeed"),
+                    x_m: r.get("X"),
+                    y_m: r.get("Y"),
                     ..TruthMsg::default()
                 };
                 for k in 0..TRUTH_UNITS {

@@ -279,6 +279,8 @@ fn truth(i: u32) -> Case {
         race_speed_rad_s: 3141.59 - 83_886.08 * f / 3.0,
         unit_force_n: [12.3, 45_678.9, 0.0, 1.1 * f],
         roller_speed_rad_s: [-83_886.08, 15_707.96, 0.01 * f, 83_886.07],
+        x_m: -2.5e-4 + 1e-8 * f,
+        y_m: 0.083_886_07 - f * 1e-3,
     };
     (
         Message::Truth(m),
@@ -298,6 +300,8 @@ fn truth(i: u32) -> Case {
             ("RollerSpeed1", m.roller_speed_rad_s[1]),
             ("RollerSpeed2", m.roller_speed_rad_s[2]),
             ("RollerSpeed3", m.roller_speed_rad_s[3]),
+            ("X", m.x_m),
+            ("Y", m.y_m),
         ],
     )
 }

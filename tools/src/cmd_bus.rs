@@ -91,6 +91,10 @@ pub struct PlantArgs {
     /// Sample rate of --out, Hz (divides the loop rate).
     #[arg(long, default_value_t = 2000.0)]
     pub rate: f64,
+    /// Do not send the backup bearings' truth frames (`PlantTruth`, co-simulation
+    /// only) that the controller's drop recorder logs.
+    #[arg(long)]
+    pub no_truth: bool,
     /// Print the summary as JSON.
     #[arg(long)]
     pub json: bool,
@@ -346,6 +350,7 @@ pub fn cmd_plant(a: &PlantArgs) -> Result<(), String> {
         amp_status_every: profile.amp_status_every,
         out: a.out.clone(),
         log_rate_hz: a.rate,
+        truth: !a.no_truth,
     };
     if opts.duration_s.is_nan() || opts.duration_s <= 0.0 {
         return Err("--duration must be positive".into());

@@ -9,7 +9,7 @@
 //! that a file whose writer was killed is readable up to its last chunk.
 
 use super::inputs::{CommandRecord, COMMAND_SCHEMA};
-use super::sample::{RecordSample, TRUTH_UNITS};
+use super::sample::{RecordSample, TRUTH_BEARINGS, TRUTH_UNITS};
 use super::window::{RecordSink, TriggerCause};
 use mcap::records::{MessageHeader, Metadata};
 use mcap::{Attachment, WriteOptions, Writer};
@@ -21,7 +21,7 @@ use std::path::{Path, PathBuf};
 
 const AXES_SCHEMA: &str = r#"{"type":"object","properties":{"t_s":{"type":"number"},"cycle":{"type":"integer"},"values":{"type":"array","items":{"type":"number"}}},"required":["t_s","cycle","values"]}"#;
 const SENSOR_SCHEMA: &str = r#"{"type":"object","properties":{"t_s":{"type":"number"},"cycle":{"type":"integer"},"values":{"type":"array","items":{"type":"number"}},"axial_m":{"type":"number"},"valid":{"type":"integer"}},"required":["t_s","cycle","values"]}"#;
-const TRUTH_SCHEMA: &str = r#"{"type":"object","properties":{"t_s":{"type":"number"},"cycle":{"type":"integer"},"normal_force_n":{"type":"array","items":{"type":"number"}},"tangential_force_n":{"type":"array","items":{"type":"number"}},"penetration_m":{"type":"array","items":{"type":"number"}},"race_speed_rad_s":{"type":"array","items":{"type":"number"}},"unit_force_n":{"type":"array","items":{"type":"array","items":{"type":"number"}}},"roller_speed_rad_s":{"type":"array","items":{"type":"array","items":{"type":"number"}}}},"required":["t_s","cycle","normal_force_n","race_speed_rad_s"]}"#;
+const TRUTH_SCHEMA: &str = r#"{"type":"object","properties":{"t_s":{"type":"number"},"cycle":{"type":"integer"},"normal_force_n":{"type":"array","items":{"type":"number"}},"tangential_force_n":{"type":"array","items":{"type":"number"}},"penetration_m":{"type":"array","items":{"type":"number"}},"race_speed_rad_s":{"type":"array","items":{"type":"number"}},"unit_force_n":{"type":"array","items":{"type":"array","items":{"type":"number"}}},"roller_speed_rad_s":{"type":"array","items":{"type":"array","items":{"type":"number"}}},"x_m":{"type":"array","items":{"type":"number"}},"y_m":{"type":"array","items":{"type":"number"}}},"required":["t_s","cycle","normal_force_n","race_speed_rad_s","x_m","y_m"]}"#;
 const SPEED_SCHEMA: &str = r#"{"type":"object","properties":{"t_s":{"type":"number"},"cycle":{"type":"integer"},"speed_rad_s":{"type":"number"}},"required":["t_s","cycle","speed_rad_s"]}"#;
 const STATE_SCHEMA: &str = r#"{"type":"object","properties":{"t_s":{"type":"number"},"cycle":{"type":"integer"},"state":{"type":"string"},"armed":{"type":"boolean"},"enable_mask":{"type":"integer"},"amp_enabled":{"type":"integer"},"alarms":{"type":"integer"}},"required":["t_s","cycle","state","enable_mask","amp_enabled","alarms"]}"#;
 const EVENT_SCHEMA: &str = r#"{"type":"object","properties":{"t_s":{"type":"number"},"cycle":{"type":"integer"},"kind":{"type":"string"},"text":{"type":"string"}},"required":["t_s","cycle","kind","text"]}"#;
@@ -66,6 +66,8 @@ struct Truth<'a> {
     race_speed_rad_s: &'a [f64],
     unit_force_n: &'a [&'a [f64]],
     roller_speed_rad_s: &'a [&'a [f64]],
+    x_m: &'a [f64],
+    y_m: &'a [f64],
 }
 
 #[derive(Serialize)]
@@ -206,16 +208,25 @@ impl McapRecorder {
         }
         if let Some(truth) = &s.truth {
             let nb = (s.truth_bearings as usize).min(truth.len());
-            let mut f = [[0.0; 4]; 4];
+            let mut f = [[0.0; TRUTH_BEARINGS]; 6];
             for (b, tr) in truth[..nb].iter().enumerate() {
                 f[0][b] = tr.normal_force_n;
                 f[1][b] = tr.tangential_force_n;
                 f[2][b] = tr.penetration_m;
                 f[3][b] = tr.race_speed_rad_s;
+                f[4][b] = tr.x_m;
+                f[5][b] = tr.y_m;
             }
-            let uf: [&[f64]; 2] = [&truth[0].unit_force_n, &truth[1].unit_force_n];
-            let ur: [&[f64]; 2] = [&truth[0].roller_speed_rad_s, &truth[1].roller_speed_rad_s];
-            debug_assert_eq!(uf[0].len(), TRUTH_UNITS);
+            // Units as the bearing has them (none for rolling bearings and bushings).
+            let u = |b: usize| (truth[b].units as usize).min(TRUTH_UNITS);
+            let uf: [&[f64]; TRUTH_BEARINGS] = [
+                &truth[0].unit_force_n[..u(0)],
+                &truth[1].unit_force_n[..u(1)],
+            ];
+            let ur: [&[f64]; TRUTH_BEARINGS] = [
+                &truth[0].roller_speed_rad_s[..u(0)],
+                &truth[1].roller_speed_rad_s[..u(1)],
+            ];
             self.put(
                 8,
                 t,
@@ -228,6 +239,8 @@ impl McapRecorder {
                     race_speed_rad_s: &f[3][..nb],
                     unit_force_n: &uf[..nb],
                     roller_speed_rad_s: &ur[..nb],
+                    x_m: &f[4][..nb],
+                    y_m: &f[5][..nb],
                 },
             )?;
         }

@@ -35,6 +35,11 @@ pub struct BearingTruth {
     /// Planetary units: normal force and roller speed per unit (0 for other bearings).
     pub unit_force_n: [f64; TRUTH_UNITS],
     pub roller_speed_rad_s: [f64; TRUTH_UNITS],
+    /// Rotor centre relative to the bearing centre, plant frame (y up), m.
+    pub x_m: f64,
+    pub y_m: f64,
+    /// Planetary units reported.
+    pub units: u8,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Default)]

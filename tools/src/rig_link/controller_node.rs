@@ -24,7 +24,9 @@ use rig_io::convert::{self, OperatorRequest};
 use rig_io::message::{AlarmMsg, Message, OperatorCmdMsg};
 use rig_io::recorder::mcap_out::RecordInfo;
 use rig_io::recorder::run::{Recorder, RecorderConfig, RecorderSummary};
-use rig_io::recorder::sample::{RecordSample, EV_ALARM, EV_DROP};
+use rig_io::recorder::sample::{
+    BearingTruth, RecordSample, EV_ALARM, EV_DROP, TRUTH_BEARINGS, VALID_AXIAL, VALID_SPEED,
+};
 use rig_io::Bus;
 use std::time::{Duration, Instant};
 
@@ -104,6 +106,8 @@ pub struct ControllerNode<B: Bus> {
     speed: f64,
     sample: SensorSample,
     recorder: Option<Recorder>,
+    /// Latest plant truth per backup bearing and the cycle it belongs to.
+    truth: [(Option<u32>, BearingTruth); TRUTH_BEARINGS],
     /// Last amplifier feedback: measured currents and enable mask.
     measured_a: [f64; 5],
     amp_enabled: u8,
@@ -168,6 +172,7 @@ impl<B: Bus> ControllerNode<B> {
             speed: 0.0,
             sample: SensorSample::new(0, 0.0),
             recorder,
+            truth: [(None, BearingTruth::default()); TRUTH_BEARINGS],
             measured_a: [0.0; 5],
             amp_enabled: 0,
         })
@@ -259,6 +264,24 @@ impl<B: Bus> ControllerNode<B> {
                 self.amp_enabled = a.amp_enabled;
             }
             Message::Sensor(m) => return self.cycle(&m),
+            Message::Truth(t) => {
+                if let Some(slot) = self.truth.get_mut(t.bearing as usize) {
+                    *slot = (
+                        Some(t.cycle),
+                        BearingTruth {
+                            normal_force_n: t.normal_force_n,
+                            tangential_force_n: t.tangential_force_n,
+                            penetration_m: t.penetration_m,
+                            race_speed_rad_s: t.race_speed_rad_s,
+                            unit_force_n: t.unit_force_n,
+                            roller_speed_rad_s: t.roller_speed_rad_s,
+                            x_m: t.x_m,
+                            y_m: t.y_m,
+                            units: t.units,
+                        },
+                    );
+                }
+            }
             _ => {}
         }
         Ok(None)
@@ -308,10 +331,34 @@ impl<B: Bus> ControllerNode<B> {
             }
         }
         if let Some(r) = &mut self.recorder {
-            r.push(&RecordSample {
+            let mut valid = 0u8;
+            for j in 0..self.sample.radial_valid.len().min(2) {
+                for k in 0..2 {
+                    if self.sample.radial_valid[j][k] {
+                        valid |= 1 << (2 * j + k);
+                    }
+                }
+            }
+            if self.sample.axial_valid {
+                valid |= VALID_AXIAL;
+            }
+            if self.sample.speed_valid {
+                valid |= VALID_SPEED;
+            }
+            // The truth of this sample's cycle (the plant sends it just before).
+            let n_truth = self
+                .truth
+                .iter()
+                .take_while(|(tc, _)| *tc == Some(m.cycle))
+                .count();
+            let mut rs = RecordSample {
                 cycle: c,
                 time_s: self.sample.time_s,
                 sensor_m: self.sample.radial_m,
+                axial_m: self.sample.axial_m,
+                valid,
+                truth: (n_truth > 0).then(|| [self.truth[0].1, self.truth[1].1]),
+                truth_bearings: n_truth as u8,
                 position_m: cmd.position_m,
                 current_cmd_a: cmd.current_a,
                 current_meas_a: self.measured_a,
@@ -323,7 +370,14 @@ impl<B: Bus> ControllerNode<B> {
                 armed: cmd.armed,
                 events,
                 alarm_raised: raised,
-            });
+                ..RecordSample::default()
+            };
+            for e in cmd.events.events.iter() {
+                if let Event::CommandReceived { command, accepted } = *e {
+                    rs.add_command(command, accepted);
+                }
+            }
+            r.push(&rs);
         }
         let alarm = AlarmMsg {
             raised,

@@ -54,6 +54,9 @@ pub struct PlantOptions {
     /// MCAP of the plant's channels, and its sample rate.
     pub out: Option<PathBuf>,
     pub log_rate_hz: f64,
+    /// Send the backup bearings' truth (`PlantTruth`) with every sample, for the
+    /// controller's drop recorder.
+    pub truth: bool,
 }
 
 impl Default for PlantOptions {
@@ -68,6 +71,7 @@ impl Default for PlantOptions {
             amp_status_every: 5,
             out: None,
             log_rate_hz: 2000.0,
+            truth: true,
         }
     }
 }
@@ -236,6 +240,12 @@ impl<B: Bus> PlantNode<B> {
             .cycle
             .is_multiple_of(self.opts.amp_status_every)
             .then(|| wire::amp_status_msg(out, self.cycle, self.tripped));
+        let truth = self.opts.truth.then(|| wire::truth_msgs(out, self.cycle));
+        // Truth first: the controller records it with the sample it belongs to, which
+        // it handles the moment it arrives.
+        for t in truth.iter().flatten().flatten() {
+            self.send(&Message::Truth(*t), false)?;
+        }
         self.send(&Message::Sensor(m), true)?;
         if let Some(a) = amp {
             self.send(&Message::AmpStatus(a), false)?;

@@ -61,6 +61,41 @@ pub fn amp_mask(out: &PlantOutput) -> u8 {
     m.0
 }
 
+/// The truth messages of a plant output: one per backup bearing (at most
+/// [`rig_io::recorder::sample::TRUTH_BEARINGS`]), planetary units up to four.
+pub fn truth_msgs(
+    out: &PlantOutput,
+    cycle: u32,
+) -> [Option<rig_io::message::TruthMsg>; rig_io::recorder::sample::TRUTH_BEARINGS] {
+    let mut v = [None; rig_io::recorder::sample::TRUTH_BEARINGS];
+    for (b, slot) in v.iter_mut().enumerate() {
+        let Some(o) = out.bearings.get(b) else {
+            break;
+        };
+        let mut m = rig_io::message::TruthMsg {
+            bearing: b as u8,
+            units: 0,
+            cycle,
+            normal_force_n: o.normal_force_n,
+            tangential_force_n: o.tangential_force_n,
+            penetration_m: o.penetration_m,
+            race_speed_rad_s: o.race_speed_rad_s,
+            x_m: o.x_m,
+            y_m: o.y_m,
+            ..Default::default()
+        };
+        if let Some(units) = out.units.get(b) {
+            for (k, u) in units.iter().take(rig_io::message::TRUTH_UNITS).enumerate() {
+                m.unit_force_n[k] = u.normal_force_n;
+                m.roller_speed_rad_s[k] = u.roller_speed_rad_s;
+                m.units = k as u8 + 1;
+            }
+        }
+        *slot = Some(m);
+    }
+    v
+}
+
 /// The sensor message of a plant output.
 pub fn sensor_msg(w: &Wiring, out: &PlantOutput, cycle: u32) -> SensorMsg {
     let mut m = SensorMsg {
