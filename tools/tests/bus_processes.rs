@@ -333,7 +333,12 @@ fn operator_commands_come_from_a_third_process_and_only_the_operator_node_is_obe
     .output()
     .unwrap();
     let text = String::from_utf8_lossy(&o.stdout).to_string() + &String::from_utf8_lossy(&o.stderr);
-    assert!(o.status.success(), "{text}");
+    if !o.status.success() {
+        let out = |o: Output| String::from_utf8_lossy(&o.stdout).to_string();
+        let p = out(wait(p, Duration::from_secs(30), "amb plant"));
+        let c = out(wait(c, Duration::from_secs(30), "amb controller"));
+        panic!("{text}\nplant: {p}\ncontroller: {c}");
+    }
     assert!(
         text.contains("reached Levitated") && text.contains("Drop"),
         "{text}"
