@@ -4,7 +4,8 @@
     python3 tests/python/read_record.py drop-000001.mcap
 
 Prints one JSON object: per topic the message count and the first and last t_s, the
-cycles and t_s of /amb/position, the metadata records, the attachment names, and the
+cycles and t_s of /amb/position, the largest truth force per bearing, the recorded
+operator commands (cycle, command, accepted), the metadata records, the attachment names, and the
 JSON-Schema encoding of every channel's schema. Exit 2 when mcap is missing.
 """
 import json
@@ -26,6 +27,12 @@ with open(path, "rb") as f:
         t["count"] += 1
         t["last_t"] = d.get("t_s")
         out["schemas"][ch.topic] = schema.encoding
+        if ch.topic == "/plant/bearing_truth":
+            mx = out.setdefault("truth_max_force_n", [0.0] * len(d["normal_force_n"]))
+            for b, f in enumerate(d["normal_force_n"]):
+                mx[b] = max(mx[b], f)
+        if ch.topic == "/amb/commands":
+            out.setdefault("commands", []).append([d["cycle"], d["command"], d["accepted"]])
         if ch.topic == "/amb/position":
             out["position_t"].append(d["t_s"])
             out["position_cycle"].append(d["cycle"])

@@ -126,6 +126,16 @@ enum Cmd {
         /// With --to-bus: a factor of the recorded pace (1 = as recorded) or `max`.
         #[arg(long, default_value = "1")]
         rate: String,
+        /// Feed the recorded inputs through this build's controller for RIG and diff
+        /// its commands against the recorded ones (exit status 1 when they differ).
+        #[arg(long, value_name = "RIG")]
+        controller: Option<PathBuf>,
+        /// Folder for the plots (default: next to FILE, `<FILE stem>-plots`).
+        #[arg(long, value_name = "DIR")]
+        plots: Option<PathBuf>,
+        /// Do not write plots.
+        #[arg(long)]
+        no_plots: bool,
     },
     /// Bus utilities: candump logs, playback, bus load, the DBC file.
     #[command(subcommand)]
@@ -227,7 +237,21 @@ pub fn main() -> ExitCode {
             json,
             to_bus,
             rate,
-        } => crate::cmd_replay::cmd_replay(&file, recover, json, to_bus.as_deref(), &rate),
+            controller,
+            plots,
+            no_plots,
+        } => match controller {
+            Some(rig) => crate::cmd_replay::cmd_replay_controller(&file, &rig, json),
+            None => crate::cmd_replay::cmd_replay(
+                &file,
+                recover,
+                json,
+                to_bus.as_deref(),
+                &rate,
+                (!no_plots)
+                    .then(|| plots.unwrap_or_else(|| crate::cmd_replay::default_plot_dir(&file))),
+            ),
+        },
         Cmd::Plant(a) => crate::cmd_bus::cmd_plant(&a),
         Cmd::Controller(a) => crate::cmd_bus::cmd_controller(&a),
         Cmd::Operator(a) => crate::cmd_bus::cmd_operator(&a),

@@ -1,5 +1,6 @@
 //! `amb replay`: what a drop record holds (its trigger metadata, channels, whether it
-//! is whole), and `--recover` for a record whose writer was killed.
+//! is whole), its severity and plots; `--recover` for a record whose writer was killed,
+//! `--to-bus` to play it onto a bus, `--controller` to diff a controller against it.
 
 use rig_io::recorder::recover;
 use std::path::{Path, PathBuf};
@@ -41,12 +42,14 @@ pub fn to_bus(file: &Path, spec: &str, rate: Option<f64>) -> Result<u64, String>
         let mut m = SensorMsg {
             cycle: s.cycle as u32,
             speed_rad_s: s.speed_rad_s,
-            speed_valid: true,
+            speed_valid: s.speed_valid(),
+            axial_m: s.axial_m,
+            axial_valid: s.axial_valid(),
             ..SensorMsg::default()
         };
         for j in 0..s.planes.min(2) {
             m.radial_m[j] = [s.sensor_m[2 * j], s.sensor_m[2 * j + 1]];
-            m.radial_valid[j] = [true, true];
+            m.radial_valid[j] = [s.radial_valid(j, 0), s.radial_valid(j, 1)];
         }
         enc.encode(&Message::Sensor(m), &mut frames);
         for f in frames.iter() {
@@ -57,12 +60,288 @@ pub fn to_bus(file: &Path, spec: &str, rate: Option<f64>) -> Result<u64, String>
     Ok(n)
 }
 
+/// Where `amb replay FILE` writes its plots by default: `<FILE stem>-plots` next to it.
+pub fn default_plot_dir(file: &Path) -> PathBuf {
+    let stem = file
+        .file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_else(|| "record".into());
+    file.with_file_name(format!("{stem}-plots"))
+}
+
+/// `amb replay FILE --controller RIG`: exit status 1 when the commands differ.
+pub fn cmd_replay_controller(file: &Path, rig: &Path, json: bool) -> Result<(), String> {
+    let f = file.display();
+    let buf = std::fs::read(file).map_err(|e| format!("{f}: {e}"))?;
+    let rep = rig_io::recorder::replay::read(&buf).map_err(|e| format!("{f}: {e}"))?;
+    let cfg = plant_model::config::RigConfig::load(rig).map_err(|e| e.to_string())?;
+    let ctrl = crate::closed_loop::controller_config(&cfg, &rig.display().to_string())
+        .map_err(|e| e.to_string())?;
+    let d = crate::replay_controller::diff(&rep, &ctrl).map_err(|e| format!("{f}: {e}"))?;
+    if json {
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&d).map_err(|e| e.to_string())?
+        );
+    } else {
+        if let Some(e) = &rep.damaged {
+            println!("{f}: damaged ({e}); replaying what is readable");
+        }
+        print!("{f}: {}", d.text());
+    }
+    if !d.identical {
+        std::process::exit(1);
+    }
+    Ok(())
+}
+
+/// Severity of the record and its plots.
+fn analysis(
+    file: &Path,
+    buf: &[u8],
+    plots: Option<&Path>,
+    json: bool,
+) -> Result<serde_json::Value, String> {
+    use crate::replay_severity as rs;
+    let f = file.display().to_string();
+    let rep = rig_io::recorder::replay::read(buf).map_err(|e| format!("{f}: {e}"))?;
+    let pos = rs::position_figures(&rep);
+    let sev = match rs::drop_record(&rep, &f)? {
+        Some(rec) => Some(
+            crate::severity::analyze(&rec, &crate::severity::Settings::default(), None)
+                .map_err(|e| format!("{f}: severity: {e}"))?,
+        ),
+        None => None,
+    };
+    let mut written = Vec::new();
+    if let Some(dir) = plots {
+        written = write_plots(&rep, dir)?;
+    }
+    if !json {
+        println!(
+            "  speed {:.0} rpm at the trigger, {:.0} rpm at the end of the record",
+            pos.speed_at_trigger_rpm, pos.speed_at_end_rpm
+        );
+        for p in &pos.planes {
+            println!(
+                "  {}: largest displacement {:.1} µm at {:+.4} s{}",
+                p.plane,
+                p.max_displacement_m * 1e6,
+                p.max_displacement_t_s,
+                match p.d_val_after_trigger {
+                    Some(d) => format!(", D_val after the trigger {d:.1} (AMB plane)"),
+                    None => String::new(),
+                }
+            );
+        }
+        match &sev {
+            Some(r) => print!("{}", r.text()),
+            None => println!(
+                "  no contact forces in this record (a real rig has no truth channels): loads and life need a co-simulated record"
+            ),
+        }
+        for p in &written {
+            println!("  plot: {}", p.display());
+        }
+    }
+    Ok(serde_json::json!({
+        "positions": pos,
+        "severity": sev,
+        "plots": written.iter().map(|p| p.display().to_string()).collect::<Vec<_>>(),
+    }))
+}
+
+/// One line per column of `v`, labelled by `names`.
+fn lines<'a>(names: &'a [String], t: &'a [f64], v: &'a [Vec<f64>]) -> Vec<crate::plot::Series<'a>> {
+    v.iter()
+        .zip(names)
+        .map(|(v, n)| crate::plot::Series {
+            label: n.as_str(),
+            t_s: t,
+            v,
+        })
+        .collect()
+}
+
+/// Positions, currents, speed (and the truth's contact forces and race speeds when the
+/// record has them) over time from the trigger, and the orbit at each AMB plane.
+fn write_plots(rep: &rig_io::recorder::replay::Replay, dir: &Path) -> Result<Vec<PathBuf>, String> {
+    use crate::plot::{orbit, time_panels, Panel, Series};
+    std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
+    let t0 = crate::replay_severity::trigger_time_s(rep);
+    let t: Vec<f64> = rep.samples.iter().map(|s| s.time_s - t0).collect();
+    let col = |f: &dyn Fn(&rig_io::recorder::replay::ReplaySample) -> f64| -> Vec<f64> {
+        rep.samples.iter().map(f).collect()
+    };
+    let na = rep.axes.len();
+    let pos: Vec<Vec<f64>> = (0..na)
+        .map(|k| col(&|s| s.position_m.get(k).copied().unwrap_or(f64::NAN) * 1e6))
+        .collect();
+    let cur: Vec<Vec<f64>> = (0..na)
+        .map(|k| col(&|s| s.current_cmd_a.get(k).copied().unwrap_or(f64::NAN)))
+        .collect();
+    let rpm = col(&|s| s.speed_rad_s * 30.0 / std::f64::consts::PI);
+    let names = &rep.axes;
+    let title = format!(
+        "drop {} of {}: trigger {}",
+        rep.meta
+            .get("drop_counter")
+            .map(String::as_str)
+            .unwrap_or("?"),
+        rep.meta.get("rig").map(String::as_str).unwrap_or("?"),
+        rep.meta
+            .get("trigger_cause")
+            .map(String::as_str)
+            .unwrap_or("?"),
+    );
+    let mut out = Vec::new();
+    let p = dir.join("controller.png");
+    time_panels(
+        &p,
+        &title,
+        &[
+            Panel {
+                title: "position at the AMB planes",
+                y_label: "position (µm)",
+                series: lines(names, &t, &pos),
+            },
+            Panel {
+                title: "current command",
+                y_label: "current (A)",
+                series: lines(names, &t, &cur),
+            },
+            Panel {
+                title: "speed",
+                y_label: "speed (rpm)",
+                series: vec![Series {
+                    label: "speed",
+                    t_s: &t,
+                    v: &rpm,
+                }],
+            },
+        ],
+        Some(0.0),
+    )?;
+    out.push(p);
+    // Orbits after the trigger, in the plant frame (y up): the truth at the backup
+    // bearings when the record has it, else the AMB planes' positions turned from the
+    // AMB axes (at `axis_angle_deg`) into the plant frame.
+    let after: Vec<usize> = (0..t.len()).filter(|&i| t[i] >= 0.0).collect();
+    let infos = crate::replay_severity::bearing_infos(rep).ok();
+    let orbits: Vec<(String, Vec<f64>, Vec<f64>)> = if !rep.truth.is_empty() {
+        let nb = rep.truth.iter().map(|x| x.x_m.len()).max().unwrap_or(0);
+        let after: Vec<_> = rep.truth.iter().filter(|x| x.t_s >= t0).collect();
+        (0..nb)
+            .map(|b| {
+                let name = infos
+                    .as_ref()
+                    .and_then(|v| v.get(b))
+                    .map(|i| format!("backup bearing {}", i.name))
+                    .unwrap_or_else(|| format!("backup bearing {b}"));
+                let g = |v: &[f64]| v.get(b).copied().unwrap_or(f64::NAN) * 1e6;
+                (
+                    name,
+                    after.iter().map(|x| g(&x.x_m)).collect(),
+                    after.iter().map(|x| g(&x.y_m)).collect(),
+                )
+            })
+            .collect()
+    } else {
+        let angles: Vec<f64> = rep
+            .rig_text
+            .as_deref()
+            .and_then(|t| plant_model::config::RigConfig::from_toml_str(t, "rig.toml").ok())
+            .map(|c| {
+                c.ambs
+                    .iter()
+                    .map(|a| a.axis_angle_deg.to_radians())
+                    .collect()
+            })
+            .unwrap_or_default();
+        (0..na / 2)
+            .map(|j| {
+                let th = angles.get(j).copied().unwrap_or(0.0);
+                let (c, s) = (th.cos(), th.sin());
+                let name = rep.axes[2 * j]
+                    .strip_suffix("-x")
+                    .unwrap_or(&rep.axes[2 * j])
+                    .to_string();
+                let (xs, ys) = after
+                    .iter()
+                    .map(|&i| {
+                        let (x, y) = (pos[2 * j][i], pos[2 * j + 1][i]);
+                        (x * c - y * s, x * s + y * c)
+                    })
+                    .unzip();
+                (format!("{name} (AMB plane)"), xs, ys)
+            })
+            .collect()
+    };
+    let clearance_um = infos
+        .as_ref()
+        .and_then(|v| v.iter().map(|b| b.clearance_m * 1e6).reduce(f64::min));
+    let refs: Vec<(&str, &[f64], &[f64])> = orbits
+        .iter()
+        .map(|(n, x, y)| (n.as_str(), x.as_slice(), y.as_slice()))
+        .collect();
+    let p = dir.join("orbit.png");
+    orbit(
+        &p,
+        &format!("{title}: orbit after the trigger"),
+        &refs,
+        clearance_um,
+        "µm",
+    )?;
+    out.push(p);
+    if !rep.truth.is_empty() {
+        let tt: Vec<f64> = rep.truth.iter().map(|x| x.t_s - t0).collect();
+        let nb = rep
+            .truth
+            .iter()
+            .map(|x| x.normal_force_n.len())
+            .max()
+            .unwrap_or(0);
+        let per =
+            |f: &dyn Fn(&rig_io::recorder::replay::TruthSample, usize) -> f64| -> Vec<Vec<f64>> {
+                (0..nb)
+                    .map(|b| rep.truth.iter().map(|x| f(x, b)).collect())
+                    .collect()
+            };
+        let force = per(&|x, b| x.normal_force_n.get(b).copied().unwrap_or(f64::NAN) * 1e-3);
+        let race = per(&|x, b| {
+            x.race_speed_rad_s.get(b).copied().unwrap_or(f64::NAN) * 30.0 / std::f64::consts::PI
+        });
+        let labels: Vec<String> = (0..nb).map(|b| format!("bearing {b}")).collect();
+        let p = dir.join("contact.png");
+        time_panels(
+            &p,
+            &format!("{title}: plant truth"),
+            &[
+                Panel {
+                    title: "normal contact force",
+                    y_label: "force (kN)",
+                    series: lines(&labels, &tt, &force),
+                },
+                Panel {
+                    title: "inner race speed",
+                    y_label: "speed (rpm)",
+                    series: lines(&labels, &tt, &race),
+                },
+            ],
+            Some(0.0),
+        )?;
+        out.push(p);
+    }
+    Ok(out)
+}
+
 pub fn cmd_replay(
     file: &Path,
     recover_to: Option<Option<PathBuf>>,
     json: bool,
     bus: Option<&str>,
     rate: &str,
+    plots: Option<PathBuf>,
 ) -> Result<(), String> {
     if let Some(spec) = bus {
         crate::rig_link::signals::install();
@@ -111,12 +390,14 @@ pub fn cmd_replay(
         ));
     };
     if json {
+        let a = analysis(file, &buf, plots.as_deref(), true)?;
         let v = serde_json::json!({
             "file": f.to_string(),
             "record": meta,
             "end": ins.metadata.get("amb_hil.record_end"),
             "topics": ins.topics,
             "attachments": ins.attachments,
+            "analysis": a,
         });
         println!(
             "{}",
@@ -147,5 +428,6 @@ pub fn cmd_replay(
     for (t, n) in &ins.topics {
         println!("  {t:<24} {n:>8} messages");
     }
+    analysis(file, &buf, plots.as_deref(), false)?;
     Ok(())
 }

@@ -26,6 +26,11 @@ fn amb() -> Command {
 
 /// One run with the recorder on; returns the controller's summary.
 fn run(dir: &Path, bus: &str, extra: &[&str]) -> Value {
+    run_with_plant(dir, bus, extra).0
+}
+
+/// As `run`, also the plant's summary.
+fn run_with_plant(dir: &Path, bus: &str, extra: &[&str]) -> (Value, Value) {
     let rig = "configs/rigs/expander.toml";
     let sc = "tests/fixtures/expander-bus-short.toml";
     let mut args = vec![
@@ -43,14 +48,90 @@ fn run(dir: &Path, bus: &str, extra: &[&str]) -> Value {
     args.extend_from_slice(extra);
     let c = amb().args(&args).stdout(Stdio::piped()).spawn().unwrap();
     let p = amb()
-        .args(["plant", rig, "--bus", bus, "--scenario", sc])
-        .stdout(Stdio::null())
-        .status()
+        .args(["plant", rig, "--bus", bus, "--scenario", sc, "--json"])
+        .output()
         .unwrap();
-    assert!(p.success());
+    assert!(p.status.success());
     let o = c.wait_with_output().unwrap();
     assert!(o.status.success());
-    serde_json::from_slice(&o.stdout).unwrap()
+    (
+        serde_json::from_slice(&o.stdout).unwrap(),
+        serde_json::from_slice(&p.stdout).unwrap(),
+    )
+}
+
+fn replay(args: &[&str]) -> (i32, Value) {
+    let o = amb().arg("replay").args(args).output().unwrap();
+    let v = serde_json::from_slice(&o.stdout).unwrap_or_else(|e| {
+        panic!(
+            "amb replay {args:?}: {e}\n{}\n{}",
+            String::from_utf8_lossy(&o.stdout),
+            String::from_utf8_lossy(&o.stderr)
+        )
+    });
+    (o.status.code().unwrap_or(-1), v)
+}
+
+#[test]
+fn replay_through_the_same_controller_is_bit_identical_and_a_change_is_reported() {
+    let _one = serial();
+    let dir = std::env::temp_dir().join(format!("amb-recdiff-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let bus = format!("shm:recdiff-{}", std::process::id());
+    // At the loop rate; the 1.28 s pretrigger reaches back to cycle 0 (drop at ~0.35 s).
+    let (c, p) = run_with_plant(&dir, &bus, &["--record-rate", "10000"]);
+    let f = dir.join("drop-000001.mcap");
+    let fs = f.to_str().unwrap();
+    let rig = "configs/rigs/expander.toml";
+    let (code, d) = replay(&[fs, "--controller", rig, "--json"]);
+    assert_eq!(code, 0, "{d}");
+    assert_eq!(d["identical"], true, "{d}");
+    assert_eq!(d["first_cycle"], 0);
+    assert_eq!(d["gaps"], 0);
+    assert_eq!(d["cycles"], d["identical_cycles"]);
+    assert_eq!(d["last_cycle"], c["last_cycle"], "{d} {c}");
+    // arm, levitate, spin, drop
+    assert_eq!(d["commands_replayed"], 4, "{d}");
+
+    // A controller with a stiffer position loop differs, and says where first.
+    let text = std::fs::read_to_string(root().join(rig)).unwrap();
+    let changed = dir.join("expander-kp.toml");
+    let t2 = text.replacen("kp_a_per_m = 20000.0", "kp_a_per_m = 22000.0", 1);
+    assert_ne!(t2, text, "kp line not found");
+    std::fs::write(&changed, t2).unwrap();
+    let (code, d) = replay(&[fs, "--controller", changed.to_str().unwrap(), "--json"]);
+    assert_eq!(code, 1, "{d}");
+    assert_eq!(d["identical"], false);
+    assert!(d["current_differences"].as_u64().unwrap() > 0);
+    assert!(d["largest_current_difference_a"].as_f64().unwrap() > 0.0);
+    assert!(
+        d["first"]["what"].as_str().unwrap().starts_with("current"),
+        "{d}"
+    );
+
+    // Severity from the record's truth: the peak force the analysis finds is the
+    // largest recorded truth force, at most the plant's own peak over its internal steps.
+    let (code, a) = replay(&[fs, "--json", "--no-plots"]);
+    assert_eq!(code, 0);
+    let sev = &a["analysis"]["severity"];
+    let peaks = p["peak_contact_force_n"].as_array().unwrap();
+    let bearings = sev["bearings"].as_array().unwrap_or_else(|| panic!("{a}"));
+    assert_eq!(bearings.len(), peaks.len());
+    let r = read(&f);
+    for (b, rep) in bearings.iter().enumerate() {
+        let got = rep["peak"]["resultant_peak_n"].as_f64().unwrap();
+        let truth = r["truth_max_force_n"][b].as_f64().unwrap();
+        let plant = peaks[b].as_f64().unwrap();
+        assert!(
+            (got - truth).abs() <= 1e-6 * truth.max(1.0),
+            "{got} vs {truth}"
+        );
+        assert!(
+            got > 0.0 && got <= plant + 0.1,
+            "bearing {b}: {got} vs plant {plant}"
+        );
+    }
+    let _ = std::fs::remove_dir_all(&dir);
 }
 
 fn u64s(v: &Value) -> Vec<u64> {
@@ -115,6 +196,15 @@ fn a_drop_gives_one_record_with_exactly_its_pretrigger_window() {
         assert_eq!(r["topics"][t]["count"], 500, "{t}: {r}");
         assert_eq!(r["schemas"][t], "jsonschema");
     }
+    // The plant's truth with every sample; the scenario's four commands, accepted.
+    assert_eq!(r["topics"]["/plant/bearing_truth"]["count"], 500, "{r}");
+    let cmds: Vec<String> = r["commands"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|c| format!("{}{}", c[1].as_str().unwrap(), c[2]))
+        .collect();
+    assert!(cmds.ends_with(&["droptrue".to_string()]), "{cmds:?}");
     assert!(r["topics"]["/amb/state"]["count"].as_u64().unwrap() >= 2);
     assert!(r["topics"]["/amb/events"]["count"].as_u64().unwrap() >= 2);
     assert!(r.get("log_time_mismatch").is_none());
@@ -232,6 +322,10 @@ fn signalled(signal: i32, tag: &str) -> (PathBuf, Value) {
             "realtime",
             "--duration",
             "4",
+            // A controller stalled by this busy machine for a few ms must not count
+            // as dead (the amplifiers would trip before the scenario's drop).
+            "--amp-timeout",
+            "0.02",
         ])
         .stdout(Stdio::null())
         .spawn()

@@ -143,7 +143,7 @@ mod tests {
             OperatorCommand::Arm,
             OperatorCommand::Levitate,
             OperatorCommand::Spin {
-                speed_rad_s: 2094.395_102_393_195_3,
+                speed_rad_s: 2_094.395_102_393_195_3,
             },
             OperatorCommand::Drop {
                 pattern: DropPattern::OneAxisOneAmb {

@@ -74,6 +74,8 @@ pub struct Replay {
     pub axes: Vec<String>,
     /// Why the file ends early, when it does (the samples are what is readable).
     pub damaged: Option<String>,
+    /// The attached rig file.
+    pub rig_text: Option<String>,
 }
 
 #[derive(serde::Deserialize)]
@@ -112,6 +114,7 @@ pub fn read(buf: &[u8]) -> Result<Replay, String> {
     let mut by_cycle: BTreeMap<u64, ReplaySample> = BTreeMap::new();
     let mut truth = Vec::new();
     let mut bad: Option<String> = None;
+    let mut rig_text = None;
     fn at(m: &mut BTreeMap<u64, ReplaySample>, cycle: u64) -> &mut ReplaySample {
         m.entry(cycle).or_insert_with(|| ReplaySample {
             cycle,
@@ -128,6 +131,9 @@ pub fn read(buf: &[u8]) -> Result<Replay, String> {
                     }
                 }
                 topics.insert(c.id, c.topic.clone());
+            }
+            Record::Attachment { header, data, .. } if header.name == "rig.toml" => {
+                rig_text = Some(String::from_utf8_lossy(&data).into_owned());
             }
             Record::Message { header, data } => {
                 let topic = topics.get(&header.channel_id).map(String::as_str);
@@ -196,6 +202,7 @@ pub fn read(buf: &[u8]) -> Result<Replay, String> {
         meta: meta.clone(),
         axes,
         damaged: ins.error.clone(),
+        rig_text,
     })
 }
 
