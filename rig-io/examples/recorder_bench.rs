@@ -1,4 +1,5 @@
-//! Recorder throughput: 10 s of a 10 kHz loop, every cycle recorded (all channels),
+//! Recorder throughput: 10 s of a 10 kHz loop, every cycle recorded (all channels,
+//! with the co-simulated plant's truth of two planetary backup bearings),
 //! one 10 s record, through the lock-free hand-off and the writer thread, as fast as
 //! the writer goes (the producer waits for a free slot, so the wall time is the
 //! writer's). Prints the real-time factor (target ≥ 50×).
@@ -7,7 +8,7 @@
 
 use rig_io::recorder::mcap_out::RecordInfo;
 use rig_io::recorder::run::{Recorder, RecorderConfig};
-use rig_io::recorder::sample::{RecordSample, EV_DROP};
+use rig_io::recorder::sample::{BearingTruth, RecordSample, EV_DROP};
 use rig_io::recorder::window::WindowConfig;
 use std::time::Instant;
 
@@ -59,6 +60,21 @@ fn main() {
             amp_enabled: 0x0F,
             state: 3,
             events: if k == trigger { EV_DROP } else { 0 },
+            // Co-simulated: both backup bearings' truth, three planetary units each.
+            truth: Some(
+                [BearingTruth {
+                    normal_force_n: 1234.5 * x.abs() * 1e6,
+                    tangential_force_n: 123.4,
+                    penetration_m: 1e-6 * x.abs(),
+                    race_speed_rad_s: 3000.0 + x,
+                    unit_force_n: [1000.0 * x * 1e6, 2.0, 3.0, 0.0],
+                    roller_speed_rad_s: [1e4, 1.1e4 + x, 9e3, 0.0],
+                    x_m: x,
+                    y_m: -x,
+                    units: 3,
+                }; 2],
+            ),
+            truth_bearings: 2,
             ..RecordSample::default()
         };
         // Back-pressure only for the benchmark: wait for the writer so that every
