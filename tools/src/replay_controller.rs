@@ -73,7 +73,8 @@ pub fn diff(rec: &Replay, ctrl: &ControllerConfig) -> Result<DiffReport, String>
         cycles: rec.samples.len(),
         first_cycle: first.cycle,
         last_cycle: last,
-        gaps: (last - first.cycle + 1).saturating_sub(rec.samples.len() as u64),
+        gaps: (last.saturating_sub(first.cycle).saturating_add(1))
+            .saturating_sub(rec.samples.len() as u64),
         commands_replayed: 0,
         identical_cycles: 0,
         current_differences: 0,
