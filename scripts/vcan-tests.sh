@@ -22,9 +22,13 @@ OUT=${1:-target/vcan-out}
 TRIPLE=x86_64-unknown-linux-gnu
 export CARGO_TARGET_DIR=${CARGO_TARGET_DIR_STATIC:-target/static}
 export RUSTFLAGS='-C target-feature=+crt-static'
-cargo build --release --target $TRIPLE -p amb-tools --bin amb
+# Without the `plots` feature: its font libraries (fontconfig, freetype) do not link
+# statically, and the guest draws no plots.
+cargo build --release --target $TRIPLE -p amb-tools --no-default-features --bin amb
 testbin() {  # PACKAGE TEST
-  cargo test --release --target $TRIPLE -p "$1" --test "$2" --no-run --message-format=json 2>/dev/null |
+  local nf=""
+  [ "$1" = amb-tools ] && nf=--no-default-features
+  cargo test --release --target $TRIPLE -p "$1" $nf --test "$2" --no-run --message-format=json 2>/dev/null |
     python3 -c 'import sys, json
 for l in sys.stdin:
     m = json.loads(l)

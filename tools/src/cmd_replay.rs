@@ -152,6 +152,7 @@ fn analysis(
 }
 
 /// One line per column of `v`, labelled by `names`.
+#[cfg(feature = "plots")]
 fn lines<'a>(names: &'a [String], t: &'a [f64], v: &'a [Vec<f64>]) -> Vec<crate::plot::Series<'a>> {
     v.iter()
         .zip(names)
@@ -163,8 +164,17 @@ fn lines<'a>(names: &'a [String], t: &'a [f64], v: &'a [Vec<f64>]) -> Vec<crate:
         .collect()
 }
 
+#[cfg(not(feature = "plots"))]
+fn write_plots(_: &rig_io::recorder::replay::Replay, dir: &Path) -> Result<Vec<PathBuf>, String> {
+    Err(format!(
+        "plots to {}: this amb was built without the `plots` feature; use --no-plots",
+        dir.display()
+    ))
+}
+
 /// Positions, currents, speed (and the truth's contact forces and race speeds when the
 /// record has them) over time from the trigger, and the orbit at each AMB plane.
+#[cfg(feature = "plots")]
 fn write_plots(rep: &rig_io::recorder::replay::Replay, dir: &Path) -> Result<Vec<PathBuf>, String> {
     use crate::plot::{orbit, time_panels, Panel, Series};
     std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;

@@ -15,6 +15,7 @@ pub mod cmd_bus;
 pub mod cmd_replay;
 pub mod drop_sim;
 pub mod mcap_log;
+#[cfg(feature = "plots")]
 pub mod plot;
 pub mod replay_controller;
 pub mod replay_severity;

@@ -5,6 +5,8 @@
 //! the data and the axis rules (5 % padding, ±1 around a constant, equal orbit scales)
 //! put there. Set `AMB_KEEP_PLOTS=1` to keep the images in the temp dir for a look.
 
+#![cfg(feature = "plots")]
+
 use std::path::{Path, PathBuf};
 
 use amb_tools::plot::{
