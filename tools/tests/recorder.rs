@@ -131,6 +131,65 @@ fn replay_through_the_same_controller_is_bit_identical_and_a_change_is_reported(
             "bearing {b}: {got} vs plant {plant}"
         );
     }
+
+    // The plots: controller channels, orbit and (co-simulated) contact truth, as PNG.
+    let plots = dir.join("plots");
+    let o = amb()
+        .args(["replay", fs, "--plots", plots.to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    for name in ["controller.png", "orbit.png", "contact.png"] {
+        let b = std::fs::read(plots.join(name)).unwrap_or_else(|e| panic!("{name}: {e}"));
+        assert_eq!(&b[1..4], b"PNG", "{name}");
+        assert!(b.len() > 20_000, "{name}: {} bytes", b.len());
+    }
+
+    // Bad input: a truncated record replays what is readable and says so; a text file,
+    // an empty file and a rig without a controller are clear errors (exit 2).
+    let bytes = std::fs::read(&f).unwrap();
+    let cut = dir.join("cut.mcap");
+    std::fs::write(&cut, &bytes[..bytes.len() * 3 / 5]).unwrap();
+    let o = amb()
+        .args(["replay", cut.to_str().unwrap(), "--controller", rig])
+        .output()
+        .unwrap();
+    let out = String::from_utf8_lossy(&o.stdout).to_string();
+    assert!(
+        out.contains("damaged") && out.contains("replayed cycles 0.."),
+        "{out}"
+    );
+    assert_eq!(o.status.code(), Some(0), "{out}");
+    let txt = dir.join("notes.mcap");
+    std::fs::write(&txt, "drop 1 went fine\n").unwrap();
+    let empty = dir.join("empty.mcap");
+    std::fs::write(&empty, "").unwrap();
+    let bare = dir.join("bare.toml");
+    std::fs::write(&bare, text.split("[controller]").next().unwrap()).unwrap();
+    for (args, word) in [
+        (vec![txt.to_str().unwrap()], "notes.mcap"),
+        (
+            vec![txt.to_str().unwrap(), "--controller", rig],
+            "notes.mcap",
+        ),
+        (
+            vec![empty.to_str().unwrap(), "--controller", rig],
+            "empty.mcap",
+        ),
+        (
+            vec![fs, "--controller", bare.to_str().unwrap()],
+            "controller",
+        ),
+    ] {
+        let o = amb().arg("replay").args(&args).output().unwrap();
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {err}");
+        assert!(
+            err.starts_with("amb: ") && err.contains(word),
+            "{args:?}: {err}"
+        );
+        assert!(!err.contains("panicked"), "{err}");
+    }
     let _ = std::fs::remove_dir_all(&dir);
 }
 
