@@ -35,10 +35,10 @@ if [ ${#missing[@]} -gt 0 ]; then
   DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y --no-install-recommends "${missing[@]}"
 fi
 
-if ! python3 -c "import mcap, cantools, can" >/dev/null 2>&1; then
-  echo "installing Python peers: mcap cantools python-can"
-  python3 -m pip install --quiet mcap cantools python-can 2>/dev/null \
-    || python3 -m pip install --quiet --break-system-packages mcap cantools python-can
+if ! python3 -c "import mcap, mcap_protobuf, cantools, can" >/dev/null 2>&1; then
+  echo "installing Python peers: mcap mcap-protobuf-support cantools python-can"
+  python3 -m pip install --quiet mcap mcap-protobuf-support cantools python-can 2>/dev/null \
+    || python3 -m pip install --quiet --break-system-packages mcap mcap-protobuf-support cantools python-can
 fi
 
 for comp in rustfmt clippy; do

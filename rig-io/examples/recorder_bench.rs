@@ -4,9 +4,11 @@
 //! the writer goes (the producer waits for a free slot, so the wall time is the
 //! writer's). Prints the real-time factor (target ≥ 50×).
 //!
-//!     cargo run --release -p rig-io --example recorder_bench
+//!     cargo run --release -p rig-io --example recorder_bench [protobuf|json] [none|lz4|zstd]
+//!
+//! (the defaults are those of `amb controller --record`: protobuf, uncompressed).
 
-use rig_io::recorder::mcap_out::{McapRecorder, RecordInfo};
+use rig_io::recorder::mcap_out::{McapRecorder, RecordCompression, RecordEncoding, RecordInfo};
 use rig_io::recorder::run::{Recorder, RecorderConfig};
 use rig_io::recorder::sample::{BearingTruth, RecordSample, EV_DROP};
 use rig_io::recorder::window::{RecordSink, TriggerCause, WindowConfig};
@@ -74,6 +76,14 @@ fn main() {
         record_s: seconds,
         axis_names: ["a-x", "a-y", "b-x", "b-y"].map(String::from).to_vec(),
         plane_names: vec!["a".into(), "b".into()],
+        encoding: match std::env::args().nth(1).as_deref() {
+            Some("json") => RecordEncoding::Json,
+            _ => RecordEncoding::Protobuf,
+        },
+        compression: std::env::args()
+            .nth(2)
+            .map(|c| RecordCompression::parse(&c).expect("none, lz4 or zstd"))
+            .unwrap_or_default(),
     };
     let info_for_sink = info.clone();
     let mut r = Recorder::start(cfg, info).expect("recorder");

@@ -3,7 +3,8 @@
 
     python3 tests/python/read_record.py drop-000001.mcap
 
-Prints one JSON object: per topic the message count and the first and last t_s, the
+Decodes protobuf channels (the default) with `mcap-protobuf-support` from the schema
+in the file, JSON channels with `json`. Prints one JSON object: per topic the message count and the first and last t_s, the
 cycles and t_s of /amb/position, the largest truth force per bearing, the recorded
 operator commands (cycle, command, accepted), the metadata records, the attachment names, and the
 JSON-Schema encoding of every channel's schema. Exit 2 when mcap is missing.
@@ -13,16 +14,42 @@ import sys
 
 try:
     from mcap.reader import make_reader
+    from mcap_protobuf.decoder import DecoderFactory
+    from google.protobuf.json_format import MessageToDict
 except ImportError as e:
-    print(f"mcap is missing ({e}): pip install mcap", file=sys.stderr)
+    print(f"mcap is missing ({e}): pip install mcap mcap-protobuf-support", file=sys.stderr)
     sys.exit(2)
+
+UINT64 = ("cycle", "amb")  # MessageToDict gives 64-bit integers as strings
+
+
+FACTORY = DecoderFactory()
+DECODERS = {}
+
+
+def as_dict(schema, ch, msg):
+    """A message as a dict: JSON channels parsed, protobuf ones decoded from the
+    FileDescriptorSet in the file's schema record (no project code)."""
+    if ch.message_encoding == "json":
+        return json.loads(msg.data)
+    if ch.id not in DECODERS:
+        DECODERS[ch.id] = FACTORY.decoder_for(ch.message_encoding, schema)
+    d = MessageToDict(DECODERS[ch.id](msg.data), preserving_proto_field_name=True)
+    for k in UINT64:
+        if k in d:
+            d[k] = int(d[k])
+    for k in ("unit_force_n", "roller_speed_rad_s"):
+        if k in d:
+            d[k] = [u.get("values", []) for u in d[k]]
+    return d
+
 
 path = sys.argv[1]
 out = {"topics": {}, "position_t": [], "position_cycle": [], "metadata": {}, "attachments": [], "schemas": {}}
 with open(path, "rb") as f:
     r = make_reader(f)
     for schema, ch, msg in r.iter_messages():
-        d = json.loads(msg.data)
+        d = as_dict(schema, ch, msg)
         t = out["topics"].setdefault(ch.topic, {"count": 0, "first_t": d.get("t_s"), "last_t": None})
         t["count"] += 1
         t["last_t"] = d.get("t_s")

@@ -10,7 +10,7 @@ use plant_model::RigConfig;
 use rig_io::codec::Shape;
 use rig_io::faults::{FaultConfig, FaultyBus};
 use rig_io::load::{self, BusProfile};
-use rig_io::recorder::mcap_out::RecordInfo;
+use rig_io::recorder::mcap_out::{RecordCompression, RecordEncoding, RecordInfo};
 use rig_io::recorder::run::RecorderConfig;
 use rig_io::recorder::window::WindowConfig;
 use rig_io::transport::{self, AnyBus};
@@ -135,6 +135,14 @@ pub struct ControllerArgs {
     /// Keep recording until the rotor has landed and stopped (at most 600 s).
     #[arg(long)]
     pub until_stopped: bool,
+    /// Encoding of the records' messages: `protobuf` (compact and fast; Foxglove and
+    /// Python `mcap-protobuf-support` decode it from the schema in the file) or `json`.
+    #[arg(long, default_value = "protobuf", value_name = "protobuf|json")]
+    pub record_encoding: String,
+    /// Chunk compression of the records: `none` (the writer's CPU stays lowest), `lz4`
+    /// (about 2.6× smaller, ~2.5× the writer's CPU) or `zstd` (smallest, slowest).
+    #[arg(long, default_value = "none", value_name = "none|lz4|zstd")]
+    pub record_compression: String,
     /// Records kept in the folder (the oldest are removed).
     #[arg(long, default_value_t = 100)]
     pub keep: usize,
@@ -472,6 +480,10 @@ fn recorder_setup(
             record_s: a.record_length,
             axis_names,
             plane_names: rig.sensors.iter().map(|s| s.name.clone()).collect(),
+            encoding: RecordEncoding::parse(&a.record_encoding)
+                .map_err(|e| format!("--record-encoding: {e}"))?,
+            compression: RecordCompression::parse(&a.record_compression)
+                .map_err(|e| format!("--record-compression: {e}"))?,
         },
     ))
 }

@@ -253,7 +253,7 @@ fn a_drop_gives_one_record_with_exactly_its_pretrigger_window() {
         "/amb/speed",
     ] {
         assert_eq!(r["topics"][t]["count"], 500, "{t}: {r}");
-        assert_eq!(r["schemas"][t], "jsonschema");
+        assert_eq!(r["schemas"][t], "protobuf");
     }
     // The plant's truth with every sample; the scenario's four commands, accepted.
     assert_eq!(r["topics"]["/plant/bearing_truth"]["count"], 500, "{r}");
@@ -295,9 +295,17 @@ fn a_drop_gives_one_record_with_exactly_its_pretrigger_window() {
         "record length reached"
     );
 
-    // A second run into the same folder: counter 2; with --keep 1 only it remains.
+    // A second run into the same folder, in JSON with LZ4 chunks: counter 2; with
+    // --keep 1 only it remains.
     let mut extra2 = extra.to_vec();
-    extra2.extend_from_slice(&["--keep", "1"]);
+    extra2.extend_from_slice(&[
+        "--keep",
+        "1",
+        "--record-encoding",
+        "json",
+        "--record-compression",
+        "lz4",
+    ]);
     let c = run(&dir, &format!("{bus}-2"), &extra2);
     assert_eq!(c["recorder"]["records"][0][0], 2, "{c}");
     assert_eq!(c["recorder"]["removed_by_retention"][0], 1);
@@ -309,6 +317,12 @@ fn a_drop_gives_one_record_with_exactly_its_pretrigger_window() {
     assert_eq!(left, vec!["drop-000002.mcap".to_string()]);
     let r2 = read(&dir.join("drop-000002.mcap"));
     assert_eq!(r2["metadata"]["amb_hil.record"]["drop_counter"], "2");
+    for t in ["/amb/position", "/amb/sensor", "/plant/bearing_truth"] {
+        assert_eq!(r2["topics"][t]["count"], 500, "{t}: {r2}");
+        assert_eq!(r2["schemas"][t], "jsonschema");
+    }
+    // Both encodings read back the same way (our reader): the same cycles.
+    assert_eq!(r2["position_cycle"], r["position_cycle"]);
     let _ = std::fs::remove_dir_all(&dir);
 }
 

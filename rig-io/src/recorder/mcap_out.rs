@@ -9,6 +9,7 @@
 //! that a file whose writer was killed is readable up to its last chunk.
 
 use super::inputs::{CommandRecord, COMMAND_SCHEMA};
+use super::proto;
 use super::sample::{RecordSample, TRUTH_BEARINGS, TRUTH_UNITS};
 use super::window::{RecordSink, TriggerCause};
 use mcap::records::{MessageHeader, Metadata};
@@ -26,6 +27,145 @@ const SPEED_SCHEMA: &str = r#"{"type":"object","properties":{"t_s":{"type":"numb
 const STATE_SCHEMA: &str = r#"{"type":"object","properties":{"t_s":{"type":"number"},"cycle":{"type":"integer"},"state":{"type":"string"},"armed":{"type":"boolean"},"enable_mask":{"type":"integer"},"amp_enabled":{"type":"integer"},"alarms":{"type":"integer"}},"required":["t_s","cycle","state","enable_mask","amp_enabled","alarms"]}"#;
 const EVENT_SCHEMA: &str = r#"{"type":"object","properties":{"t_s":{"type":"number"},"cycle":{"type":"integer"},"kind":{"type":"string"},"text":{"type":"string"}},"required":["t_s","cycle","kind","text"]}"#;
 
+/// How a record's messages are encoded.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum RecordEncoding {
+    /// Protobuf with the schema as a FileDescriptorSet ([`super::proto`]); the default:
+    /// several times faster to write than JSON and a third of the size.
+    #[default]
+    Protobuf,
+    /// JSON with JSON Schema: text a person can read.
+    Json,
+}
+
+impl RecordEncoding {
+    pub fn parse(s: &str) -> Result<RecordEncoding, String> {
+        match s {
+            "protobuf" | "proto" => Ok(RecordEncoding::Protobuf),
+            "json" => Ok(RecordEncoding::Json),
+            other => Err(format!("record encoding `{other}`: protobuf or json")),
+        }
+    }
+}
+
+/// Chunk compression of a record.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum RecordCompression {
+    #[default]
+    None,
+    Lz4,
+    Zstd,
+}
+
+impl RecordCompression {
+    pub fn parse(s: &str) -> Result<RecordCompression, String> {
+        match s {
+            "none" => Ok(RecordCompression::None),
+            "lz4" => Ok(RecordCompression::Lz4),
+            "zstd" => Ok(RecordCompression::Zstd),
+            other => Err(format!("record compression `{other}`: none, lz4 or zstd")),
+        }
+    }
+
+    fn mcap(self) -> Option<mcap::Compression> {
+        match self {
+            RecordCompression::None => None,
+            RecordCompression::Lz4 => Some(mcap::Compression::Lz4),
+            RecordCompression::Zstd => Some(mcap::Compression::Zstd),
+        }
+    }
+}
+
+/// The protobuf form of a message (field numbers of `amb_hil.proto`).
+trait ToProto {
+    fn to_proto(&self, b: &mut Vec<u8>);
+}
+
+fn head(b: &mut Vec<u8>, t_s: f64, cycle: u64) {
+    proto::f64_field(1, t_s, b);
+    proto::u64_field(2, cycle, b);
+}
+
+impl ToProto for Axes<'_> {
+    fn to_proto(&self, b: &mut Vec<u8>) {
+        head(b, self.t_s, self.cycle);
+        proto::f64s_field(3, self.values, b);
+    }
+}
+
+impl ToProto for Sensor<'_> {
+    fn to_proto(&self, b: &mut Vec<u8>) {
+        head(b, self.t_s, self.cycle);
+        proto::f64s_field(3, self.values, b);
+        proto::f64_field(4, self.axial_m, b);
+        proto::u64_field(5, self.valid as u64, b);
+    }
+}
+
+impl ToProto for Speed {
+    fn to_proto(&self, b: &mut Vec<u8>) {
+        head(b, self.t_s, self.cycle);
+        proto::f64_field(3, self.speed_rad_s, b);
+    }
+}
+
+impl ToProto for StateMsg {
+    fn to_proto(&self, b: &mut Vec<u8>) {
+        head(b, self.t_s, self.cycle);
+        proto::str_field(3, self.state, b);
+        proto::bool_field(4, self.armed, b);
+        proto::u64_field(5, self.enable_mask as u64, b);
+        proto::u64_field(6, self.amp_enabled as u64, b);
+        proto::u64_field(7, self.alarms as u64, b);
+    }
+}
+
+impl ToProto for EventMsg<'_> {
+    fn to_proto(&self, b: &mut Vec<u8>) {
+        head(b, self.t_s, self.cycle);
+        proto::str_field(3, self.kind, b);
+        proto::str_field(4, self.text, b);
+    }
+}
+
+impl ToProto for CommandRecord {
+    fn to_proto(&self, b: &mut Vec<u8>) {
+        head(b, self.t_s, self.cycle);
+        proto::str_field(3, &self.command, b);
+        if let Some(v) = self.value {
+            proto::f64_field(4, v, b);
+        }
+        if let Some(p) = &self.pattern {
+            proto::str_field(5, p, b);
+        }
+        if let Some(a) = self.amb {
+            proto::u64_field(6, a, b);
+        }
+        if let Some(a) = &self.axis {
+            proto::str_field(7, a, b);
+        }
+        proto::bool_field(8, self.accepted, b);
+    }
+}
+
+impl ToProto for Truth<'_> {
+    fn to_proto(&self, b: &mut Vec<u8>) {
+        head(b, self.t_s, self.cycle);
+        proto::f64s_field(3, self.normal_force_n, b);
+        proto::f64s_field(4, self.tangential_force_n, b);
+        proto::f64s_field(5, self.penetration_m, b);
+        proto::f64s_field(6, self.race_speed_rad_s, b);
+        for u in self.unit_force_n {
+            proto::unit_values_field(7, u, b);
+        }
+        for u in self.roller_speed_rad_s {
+            proto::unit_values_field(8, u, b);
+        }
+        proto::f64s_field(9, self.x_m, b);
+        proto::f64s_field(10, self.y_m, b);
+    }
+}
+
 /// What every record of a run shares.
 #[derive(Debug, Clone)]
 pub struct RecordInfo {
@@ -38,6 +178,8 @@ pub struct RecordInfo {
     /// Names of the control axes in use (`amb0-x`, …) and of the sensor planes.
     pub axis_names: Vec<String>,
     pub plane_names: Vec<String>,
+    pub encoding: RecordEncoding,
+    pub compression: RecordCompression,
 }
 
 #[derive(Serialize)]
@@ -150,12 +292,17 @@ impl McapRecorder {
         self.next = Some((number, path.to_path_buf()));
     }
 
-    fn put<T: Serialize>(&mut self, k: usize, t_s: f64, m: &T) -> Result<(), String> {
+    fn put<T: Serialize + ToProto>(&mut self, k: usize, t_s: f64, m: &T) -> Result<(), String> {
         let Some(o) = self.open.as_mut() else {
             return Ok(());
         };
         self.buf.clear();
-        serde_json::to_writer(&mut self.buf, m).map_err(|e| e.to_string())?;
+        match self.info.encoding {
+            RecordEncoding::Protobuf => m.to_proto(&mut self.buf),
+            RecordEncoding::Json => {
+                serde_json::to_writer(&mut self.buf, m).map_err(|e| e.to_string())?
+            }
+        }
         o.seq = o.seq.wrapping_add(1);
         let t_ns = (t_s.max(0.0) * 1e9).round() as u64;
         o.w.write_to_known_channel(
@@ -341,35 +488,33 @@ impl McapRecorder {
         let mut w = WriteOptions::new()
             .profile("")
             .library(format!("amb-hil {}", env!("CARGO_PKG_VERSION")))
-            // LZ4: about twice the throughput of zstd level 1 for a larger file; the
-            // recorder must keep up with a 10 kHz loop.
-            .compression(Some(mcap::Compression::Lz4))
+            // Uncompressed by default: the writer then takes ~2.5× less CPU than with
+            // LZ4 (whose per-write frame overhead and content checksum dominate), and on
+            // a two-core rig PC that is CPU the control loop keeps.
+            .compression(self.info.compression.mcap())
             .chunk_size(Some(64 * 1024))
             .create(BufWriter::new(f))
             .map_err(|e| format!("{}: {e}", path.display()))?;
         let e = |e: mcap::McapError| format!("{}: {e}", path.display());
-        let js = "jsonschema";
-        let sa = w
-            .add_schema("amb_hil.AxisValues", js, AXES_SCHEMA.as_bytes())
-            .map_err(e)?;
-        let sv = w
-            .add_schema("amb_hil.Speed", js, SPEED_SCHEMA.as_bytes())
-            .map_err(e)?;
-        let ss = w
-            .add_schema("amb_hil.ControllerState", js, STATE_SCHEMA.as_bytes())
-            .map_err(e)?;
-        let se = w
-            .add_schema("amb_hil.Event", js, EVENT_SCHEMA.as_bytes())
-            .map_err(e)?;
-        let sn = w
-            .add_schema("amb_hil.SensorSample", js, SENSOR_SCHEMA.as_bytes())
-            .map_err(e)?;
-        let sc = w
-            .add_schema("amb_hil.OperatorCommand", js, COMMAND_SCHEMA.as_bytes())
-            .map_err(e)?;
-        let st = w
-            .add_schema("amb_hil.BearingTruth", js, TRUTH_SCHEMA.as_bytes())
-            .map_err(e)?;
+        let desc = proto::descriptor_set();
+        let (enc, msg_enc) = match self.info.encoding {
+            RecordEncoding::Protobuf => ("protobuf", "protobuf"),
+            RecordEncoding::Json => ("jsonschema", "json"),
+        };
+        let mut schema = |name: &str, json: &'static str| {
+            let data: &[u8] = match self.info.encoding {
+                RecordEncoding::Protobuf => &desc,
+                RecordEncoding::Json => json.as_bytes(),
+            };
+            w.add_schema(name, enc, data).map_err(e)
+        };
+        let sa = schema(proto::AXIS_VALUES, AXES_SCHEMA)?;
+        let sv = schema(proto::SPEED, SPEED_SCHEMA)?;
+        let ss = schema(proto::CONTROLLER_STATE, STATE_SCHEMA)?;
+        let se = schema(proto::EVENT, EVENT_SCHEMA)?;
+        let sn = schema(proto::SENSOR_SAMPLE, SENSOR_SCHEMA)?;
+        let sc = schema(proto::OPERATOR_COMMAND, COMMAND_SCHEMA)?;
+        let st = schema(proto::BEARING_TRUTH, TRUTH_SCHEMA)?;
         let mut axes_meta = BTreeMap::new();
         axes_meta.insert("axes".to_string(), self.info.axis_names.join(","));
         let mut plane_meta = BTreeMap::new();
@@ -382,20 +527,21 @@ impl McapRecorder {
         plane_meta.insert("axes".to_string(), planes.join(","));
         let none = BTreeMap::new();
         let ch = [
-            w.add_channel(sa, "/amb/position", "json", &axes_meta)
+            w.add_channel(sa, "/amb/position", msg_enc, &axes_meta)
                 .map_err(e)?,
-            w.add_channel(sn, "/amb/sensor", "json", &plane_meta)
+            w.add_channel(sn, "/amb/sensor", msg_enc, &plane_meta)
                 .map_err(e)?,
-            w.add_channel(sa, "/amb/current_command", "json", &axes_meta)
+            w.add_channel(sa, "/amb/current_command", msg_enc, &axes_meta)
                 .map_err(e)?,
-            w.add_channel(sa, "/amb/current_measured", "json", &axes_meta)
+            w.add_channel(sa, "/amb/current_measured", msg_enc, &axes_meta)
                 .map_err(e)?,
-            w.add_channel(sv, "/amb/speed", "json", &none).map_err(e)?,
-            w.add_channel(ss, "/amb/state", "json", &none).map_err(e)?,
-            w.add_channel(se, "/amb/events", "json", &none).map_err(e)?,
-            w.add_channel(sc, "/amb/commands", "json", &none)
+            w.add_channel(sv, "/amb/speed", msg_enc, &none).map_err(e)?,
+            w.add_channel(ss, "/amb/state", msg_enc, &none).map_err(e)?,
+            w.add_channel(se, "/amb/events", msg_enc, &none)
                 .map_err(e)?,
-            w.add_channel(st, "/plant/bearing_truth", "json", &none)
+            w.add_channel(sc, "/amb/commands", msg_enc, &none)
+                .map_err(e)?,
+            w.add_channel(st, "/plant/bearing_truth", msg_enc, &none)
                 .map_err(e)?,
         ];
         let mut meta = BTreeMap::new();

@@ -16,6 +16,7 @@
 pub mod handoff;
 pub mod inputs;
 pub mod mcap_out;
+pub mod proto;
 pub mod recover;
 pub mod replay;
 pub mod run;

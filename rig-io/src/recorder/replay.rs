@@ -93,6 +93,88 @@ fn all_valid() -> u8 {
     0x3F
 }
 
+fn pb<M: prost::Message + Default>(data: &[u8]) -> Result<M, String> {
+    M::decode(data).map_err(|e| e.to_string())
+}
+
+fn need<T>(v: Option<T>, what: &str) -> Result<T, String> {
+    v.ok_or_else(|| format!("`{what}` missing"))
+}
+
+fn decode_axes(data: &[u8], proto: bool) -> Result<Axes, String> {
+    if !proto {
+        return serde_json::from_slice(data).map_err(|e| e.to_string());
+    }
+    let m: super::proto::AxisValuesMsg = pb(data)?;
+    Ok(Axes {
+        t_s: need(m.t_s, "t_s")?,
+        cycle: need(m.cycle, "cycle")?,
+        values: m.values,
+        axial_m: m.axial_m.unwrap_or(0.0),
+        valid: m.valid.map(|v| v as u8).unwrap_or_else(all_valid),
+    })
+}
+
+fn speed(data: &[u8], proto: bool) -> Result<Speed, String> {
+    if !proto {
+        return serde_json::from_slice(data).map_err(|e| e.to_string());
+    }
+    let m: super::proto::SpeedMsg = pb(data)?;
+    Ok(Speed {
+        cycle: need(m.cycle, "cycle")?,
+        speed_rad_s: need(m.speed_rad_s, "speed_rad_s")?,
+    })
+}
+
+fn state(data: &[u8], proto: bool) -> Result<StateRec, String> {
+    if !proto {
+        return serde_json::from_slice(data).map_err(|e| e.to_string());
+    }
+    let m: super::proto::ControllerStateMsg = pb(data)?;
+    Ok(StateRec {
+        cycle: need(m.cycle, "cycle")?,
+        state: need(m.state, "state")?,
+        enable_mask: need(m.enable_mask, "enable_mask")? as u8,
+    })
+}
+
+fn command(data: &[u8], proto: bool) -> Result<CommandRecord, String> {
+    if !proto {
+        return serde_json::from_slice(data).map_err(|e| e.to_string());
+    }
+    let m: super::proto::OperatorCommandMsg = pb(data)?;
+    Ok(CommandRecord {
+        t_s: need(m.t_s, "t_s")?,
+        cycle: need(m.cycle, "cycle")?,
+        command: need(m.command, "command")?,
+        value: m.value,
+        pattern: m.pattern,
+        amb: m.amb,
+        axis: m.axis,
+        accepted: need(m.accepted, "accepted")?,
+    })
+}
+
+fn truth(data: &[u8], proto: bool) -> Result<TruthSample, String> {
+    if !proto {
+        return serde_json::from_slice(data).map_err(|e| e.to_string());
+    }
+    let m: super::proto::BearingTruthMsg = pb(data)?;
+    let units = |v: Vec<super::proto::UnitValuesMsg>| v.into_iter().map(|u| u.values).collect();
+    Ok(TruthSample {
+        t_s: need(m.t_s, "t_s")?,
+        cycle: need(m.cycle, "cycle")?,
+        normal_force_n: m.normal_force_n,
+        tangential_force_n: m.tangential_force_n,
+        penetration_m: m.penetration_m,
+        race_speed_rad_s: m.race_speed_rad_s,
+        unit_force_n: units(m.unit_force_n),
+        roller_speed_rad_s: units(m.roller_speed_rad_s),
+        x_m: m.x_m,
+        y_m: m.y_m,
+    })
+}
+
 #[derive(serde::Deserialize)]
 struct Speed {
     cycle: u64,
@@ -109,7 +191,7 @@ struct StateRec {
 /// Read a record; a file that is not an amb-hil drop record or whose messages do not
 /// parse is an error naming the channel, a truncated one gives what is readable.
 pub fn read(buf: &[u8]) -> Result<Replay, String> {
-    let mut topics: BTreeMap<u16, String> = BTreeMap::new();
+    let mut topics: BTreeMap<u16, (String, bool)> = BTreeMap::new();
     let mut axes: Vec<String> = Vec::new();
     let mut by_cycle: BTreeMap<u64, ReplaySample> = BTreeMap::new();
     let mut truth = Vec::new();
@@ -130,18 +212,21 @@ pub fn read(buf: &[u8]) -> Result<Replay, String> {
                         axes = a.split(',').map(str::to_string).collect();
                     }
                 }
-                topics.insert(c.id, c.topic.clone());
+                topics.insert(c.id, (c.topic.clone(), c.message_encoding == "protobuf"));
             }
             Record::Attachment { header, data, .. } if header.name == "rig.toml" => {
                 rig_text = Some(String::from_utf8_lossy(&data).into_owned());
             }
             Record::Message { header, data } => {
-                let topic = topics.get(&header.channel_id).map(String::as_str);
-                let fail = |e: serde_json::Error| format!("{} message: {e}", topic.unwrap_or("?"));
+                let (topic, proto) = match topics.get(&header.channel_id) {
+                    Some((t, p)) => (Some(t.as_str()), *p),
+                    None => (None, false),
+                };
+                let fail = |e: String| format!("{} message: {e}", topic.unwrap_or("?"));
                 let r: Result<(), String> = (|| {
                     match topic {
                         Some("/amb/sensor") => {
-                            let a: Axes = serde_json::from_slice(&data).map_err(fail)?;
+                            let a = decode_axes(&data, proto).map_err(fail)?;
                             let s = at(&mut by_cycle, a.cycle);
                             let n = a.values.len().min(4);
                             s.sensor_m[..n].copy_from_slice(&a.values[..n]);
@@ -151,31 +236,31 @@ pub fn read(buf: &[u8]) -> Result<Replay, String> {
                             s.valid = a.valid;
                         }
                         Some("/amb/speed") => {
-                            let v: Speed = serde_json::from_slice(&data).map_err(fail)?;
+                            let v = speed(&data, proto).map_err(fail)?;
                             at(&mut by_cycle, v.cycle).speed_rad_s = v.speed_rad_s;
                         }
                         Some("/amb/position") => {
-                            let a: Axes = serde_json::from_slice(&data).map_err(fail)?;
+                            let a = decode_axes(&data, proto).map_err(fail)?;
                             at(&mut by_cycle, a.cycle).position_m = a.values;
                         }
                         Some("/amb/current_command") => {
-                            let a: Axes = serde_json::from_slice(&data).map_err(fail)?;
+                            let a = decode_axes(&data, proto).map_err(fail)?;
                             at(&mut by_cycle, a.cycle).current_cmd_a = a.values;
                         }
                         Some("/amb/current_measured") => {
-                            let a: Axes = serde_json::from_slice(&data).map_err(fail)?;
+                            let a = decode_axes(&data, proto).map_err(fail)?;
                             at(&mut by_cycle, a.cycle).current_meas_a = a.values;
                         }
                         Some("/amb/state") => {
-                            let v: StateRec = serde_json::from_slice(&data).map_err(fail)?;
+                            let v = state(&data, proto).map_err(fail)?;
                             at(&mut by_cycle, v.cycle).state = Some((v.state, v.enable_mask));
                         }
                         Some("/amb/commands") => {
-                            let c: CommandRecord = serde_json::from_slice(&data).map_err(fail)?;
+                            let c = command(&data, proto).map_err(fail)?;
                             at(&mut by_cycle, c.cycle).commands.push(c);
                         }
                         Some("/plant/bearing_truth") => {
-                            truth.push(serde_json::from_slice::<TruthSample>(&data).map_err(fail)?);
+                            truth.push(self::truth(&data, proto).map_err(fail)?);
                         }
                         _ => {}
                     }
