@@ -110,6 +110,9 @@ enum Cmd {
     Controller(crate::cmd_bus::ControllerArgs),
     /// Operator commands over the bus from a script (`--exec "levitate; wait levitated"`).
     Operator(crate::cmd_bus::OperatorArgs),
+    /// A virtual drop-test campaign: every run of the grid as plant and controller
+    /// processes on a bus with the recorder on, analysed; summary CSV and JSON.
+    Campaign(crate::cmd_campaign::CampaignArgs),
     /// A drop record (`amb controller --record`): its trigger metadata and channels;
     /// `--recover` rewrites a record whose writer was killed.
     Replay {
@@ -231,6 +234,7 @@ pub fn main() -> ExitCode {
             sync_tolerance,
         ),
         Cmd::Bench { rigs, quick } => cmd_bench(&rigs, quick),
+        Cmd::Campaign(a) => crate::cmd_campaign::cmd_campaign(&a),
         Cmd::Replay {
             file,
             recover,

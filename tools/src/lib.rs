@@ -8,10 +8,12 @@
 //! - [`mcap_log`]: MCAP output of the plant's channels;
 //! - [`cli`]: command-line front end of `amb`.
 
+pub mod campaign;
 pub mod cli;
 pub mod closed_loop;
 pub mod cmd_analyze;
 pub mod cmd_bus;
+pub mod cmd_campaign;
 pub mod cmd_replay;
 pub mod drop_sim;
 pub mod mcap_log;

@@ -1,0 +1,310 @@
+//! Running a campaign: every run as two processes on its own shared-memory bus (the
+//! plant in lockstep, the controller with the drop recorder on), then its record
+//! analysed with the severity analysis. `--jobs N` runs N at a time; a run whose
+//! `outcome.json` says it finished is not run again (`--resume`); `--shard I/N` takes
+//! every N-th run from the I-th on, for a cluster's job array.
+
+use super::generate;
+use super::spec::{Campaign, RunPlan};
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::Mutex;
+use std::time::{Duration, Instant};
+
+/// What one run gave (a row of the summary).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Outcome {
+    pub id: String,
+    pub index: usize,
+    pub set: String,
+    pub speed_rpm: f64,
+    pub seed: Option<u64>,
+    /// The run finished and its record was analysed.
+    pub ok: bool,
+    pub error: Option<String>,
+    pub record: Option<String>,
+    /// Largest contact force of any bearing after the drop, N.
+    pub peak_force_n: Option<f64>,
+    pub max_load_ratio_c0: Option<f64>,
+    pub max_d_val: Option<f64>,
+    pub utilisation: Option<f64>,
+    pub l10h_h: Option<f64>,
+    /// The severity analysis' overall verdict (static load, displacement).
+    pub pass: Option<bool>,
+    pub wall_s: f64,
+}
+
+/// Settings of a campaign run.
+#[derive(Debug, Clone)]
+pub struct RunOptions {
+    pub out: PathBuf,
+    pub jobs: usize,
+    pub resume: bool,
+    /// (I, N), 1-based.
+    pub shard: Option<(usize, usize)>,
+    /// The `amb` binary to start the processes with.
+    pub exe: PathBuf,
+    /// Wall-time limit of one run, s.
+    pub run_timeout_s: f64,
+}
+
+fn wait_limited(
+    mut c: std::process::Child,
+    limit: Duration,
+) -> Result<std::process::Output, String> {
+    let t0 = Instant::now();
+    loop {
+        match c.try_wait() {
+            Ok(Some(_)) => return c.wait_with_output().map_err(|e| e.to_string()),
+            Ok(None) if t0.elapsed() > limit => {
+                let _ = c.kill();
+                let _ = c.wait();
+                return Err(format!(
+                    "did not finish within {:.0} s",
+                    limit.as_secs_f64()
+                ));
+            }
+            Ok(None) => std::thread::sleep(Duration::from_millis(20)),
+            Err(e) => return Err(e.to_string()),
+        }
+    }
+}
+
+/// Run one run into `out/runs/<id>/`.
+pub fn run_one(
+    c: &Campaign,
+    rig_base: &str,
+    sc_base: &str,
+    run: &RunPlan,
+    o: &RunOptions,
+) -> Outcome {
+    let t0 = Instant::now();
+    let set = c.file.sets[run.set].name.clone();
+    let mut out = Outcome {
+        id: run.id.clone(),
+        index: run.index,
+        set,
+        speed_rpm: run.speed_rpm,
+        seed: run.seed,
+        ok: false,
+        error: None,
+        record: None,
+        peak_force_n: None,
+        max_load_ratio_c0: None,
+        max_d_val: None,
+        utilisation: None,
+        l10h_h: None,
+        pass: None,
+        wall_s: 0.0,
+    };
+    let r = (|| -> Result<(), String> {
+        let dir = o.out.join("runs").join(&run.id);
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).map_err(|e| format!("{}: {e}", dir.display()))?;
+        let rig = dir.join("rig.toml");
+        let sc = dir.join("scenario.toml");
+        std::fs::write(&rig, generate::rig_text(c, rig_base, run)?).map_err(|e| e.to_string())?;
+        std::fs::write(&sc, generate::scenario_text(c, sc_base, run)?)
+            .map_err(|e| e.to_string())?;
+        let rec = dir.join("record");
+        let bus = format!("shm:camp{}-{}", std::process::id(), run.index);
+        let q = &c.file.sequence;
+        let f = &c.file.campaign;
+        let mut ctrl = Command::new(&o.exe);
+        ctrl.args(["controller"])
+            .arg(&rig)
+            .args(["--bus", &bus, "--scenario"])
+            .arg(&sc);
+        ctrl.args(["--json", "--record"]).arg(&rec);
+        ctrl.args(["--record-rate", &f.record_rate_hz.to_string()]);
+        ctrl.args(["--pretrigger", &f.pretrigger_s.to_string()]);
+        match q.end_after_drop_s {
+            Some(t) => ctrl.args(["--record-length", &(f.pretrigger_s + t + 1.0).to_string()]),
+            None => ctrl.args([
+                "--record-length",
+                &(f.pretrigger_s + 1.0).to_string(),
+                "--until-stopped",
+            ]),
+        };
+        let ctrl = ctrl
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .map_err(|e| format!("{}: {e}", o.exe.display()))?;
+        let plant = Command::new(&o.exe)
+            .args(["plant"])
+            .arg(&rig)
+            .args(["--bus", &bus, "--scenario"])
+            .arg(&sc)
+            .arg("--json")
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .map_err(|e| format!("{}: {e}", o.exe.display()))?;
+        let limit = Duration::from_secs_f64(o.run_timeout_s);
+        let p = wait_limited(plant, limit).map_err(|e| format!("amb plant {e}"))?;
+        let cc = wait_limited(ctrl, limit).map_err(|e| format!("amb controller {e}"))?;
+        std::fs::write(dir.join("plant.json"), &p.stdout).map_err(|e| e.to_string())?;
+        std::fs::write(dir.join("controller.json"), &cc.stdout).map_err(|e| e.to_string())?;
+        for (name, o) in [("amb plant", &p), ("amb controller", &cc)] {
+            if !o.status.success() {
+                return Err(format!(
+                    "{name}: {}",
+                    String::from_utf8_lossy(&o.stderr).trim()
+                ));
+            }
+        }
+        let cs: serde_json::Value =
+            serde_json::from_slice(&cc.stdout).map_err(|e| format!("controller summary: {e}"))?;
+        let path = cs["recorder"]["records"][0][1]
+            .as_str()
+            .ok_or("the run left no drop record (did the drop happen? see controller.json)")?
+            .to_string();
+        out.record = Some(path.clone());
+        let buf = std::fs::read(&path).map_err(|e| format!("{path}: {e}"))?;
+        let rep = rig_io::recorder::replay::read(&buf).map_err(|e| format!("{path}: {e}"))?;
+        let drop = crate::replay_severity::drop_record(&rep, &path)?
+            .ok_or("the record has no plant truth")?;
+        let report = crate::severity::analyze(&drop, &crate::severity::Settings::default(), None)
+            .map_err(|e| format!("{path}: severity: {e}"))?;
+        let json = serde_json::to_vec_pretty(&report).map_err(|e| e.to_string())?;
+        std::fs::write(dir.join("analysis.json"), json).map_err(|e| e.to_string())?;
+        out.peak_force_n = report
+            .bearings
+            .iter()
+            .map(|b| b.peak.resultant_peak_n)
+            .reduce(f64::max);
+        out.max_load_ratio_c0 = report.overall.max_load_ratio_c0;
+        out.max_d_val = Some(report.overall.max_d_val);
+        out.utilisation = report.overall.utilisation;
+        out.l10h_h = report.overall.l10h_h;
+        out.pass = Some(report.overall.pass);
+        Ok(())
+    })();
+    out.ok = r.is_ok();
+    out.error = r.err();
+    out.wall_s = t0.elapsed().as_secs_f64();
+    let file = o.out.join("runs").join(&run.id).join("outcome.json");
+    if let Ok(j) = serde_json::to_vec_pretty(&out) {
+        let _ = std::fs::write(file, j);
+    }
+    out
+}
+
+fn finished(o: &RunOptions, run: &RunPlan) -> Option<Outcome> {
+    let p = o.out.join("runs").join(&run.id).join("outcome.json");
+    let b = std::fs::read(p).ok()?;
+    let v: Outcome = serde_json::from_slice(&b).ok()?;
+    v.ok.then_some(v)
+}
+
+/// What a campaign invocation did.
+#[derive(Debug, Clone, Serialize)]
+pub struct CampaignSummary {
+    pub campaign: String,
+    pub runs: Vec<Outcome>,
+    /// Runs taken from an earlier invocation (`--resume`).
+    pub resumed: usize,
+    pub failed: usize,
+    pub wall_s: f64,
+}
+
+/// Run the campaign (the runs of this shard); `progress` is told of every finished run.
+pub fn run_all(
+    c: &Campaign,
+    o: &RunOptions,
+    progress: &(dyn Fn(&Outcome, usize, usize) + Sync),
+) -> Result<CampaignSummary, String> {
+    let t0 = Instant::now();
+    let rig_base = std::fs::read_to_string(&c.rig_path)
+        .map_err(|e| format!("{}: {e}", c.rig_path.display()))?;
+    let sc_base = std::fs::read_to_string(&c.scenario_path)
+        .map_err(|e| format!("{}: {e}", c.scenario_path.display()))?;
+    let mut runs = c.expand();
+    if let Some((i, n)) = o.shard {
+        runs.retain(|r| r.index % n == i - 1);
+    }
+    // Check every run's files before starting any (a bad set fails at once).
+    for r in &runs {
+        generate::rig_text(c, &rig_base, r)?;
+        generate::scenario_text(c, &sc_base, r)?;
+    }
+    std::fs::create_dir_all(o.out.join("runs")).map_err(|e| format!("{}: {e}", o.out.display()))?;
+    let results: Mutex<Vec<Outcome>> = Mutex::new(Vec::new());
+    let mut resumed = 0;
+    let mut todo = Vec::new();
+    for r in &runs {
+        match o.resume.then(|| finished(o, r)).flatten() {
+            Some(v) => {
+                resumed += 1;
+                results.lock().map_err(|e| e.to_string())?.push(v);
+            }
+            None => todo.push(r.clone()),
+        }
+    }
+    let next = AtomicUsize::new(0);
+    let total = runs.len();
+    let done = AtomicUsize::new(resumed);
+    std::thread::scope(|s| {
+        for _ in 0..o.jobs.max(1).min(todo.len().max(1)) {
+            s.spawn(|| loop {
+                let k = next.fetch_add(1, Ordering::SeqCst);
+                let Some(run) = todo.get(k) else { break };
+                let v = run_one(c, &rig_base, &sc_base, run, o);
+                let d = done.fetch_add(1, Ordering::SeqCst) + 1;
+                progress(&v, d, total);
+                if let Ok(mut r) = results.lock() {
+                    r.push(v);
+                }
+            });
+        }
+    });
+    let mut runs_out = results.into_inner().map_err(|e| e.to_string())?;
+    runs_out.sort_by_key(|r| r.index);
+    let failed = runs_out.iter().filter(|r| !r.ok).count();
+    let s = CampaignSummary {
+        campaign: c.file.campaign.name.clone(),
+        runs: runs_out,
+        resumed,
+        failed,
+        wall_s: t0.elapsed().as_secs_f64(),
+    };
+    write_summary(&o.out, &s)?;
+    Ok(s)
+}
+
+fn opt(v: Option<f64>) -> String {
+    v.map(|x| format!("{x}")).unwrap_or_default()
+}
+
+/// `summary.json` and `summary.csv` in `out`.
+pub fn write_summary(out: &Path, s: &CampaignSummary) -> Result<(), String> {
+    let j = serde_json::to_vec_pretty(s).map_err(|e| e.to_string())?;
+    std::fs::write(out.join("summary.json"), j).map_err(|e| format!("{}: {e}", out.display()))?;
+    let mut csv = String::from(
+        "id,set,speed_rpm,seed,ok,peak_force_n,max_load_ratio_c0,max_d_val,utilisation,l10h_h,pass,wall_s,error\n",
+    );
+    for r in &s.runs {
+        csv.push_str(&format!(
+            "{},{},{},{},{},{},{},{},{},{},{},{:.3},\"{}\"\n",
+            r.id,
+            r.set,
+            r.speed_rpm,
+            r.seed.map(|x| x.to_string()).unwrap_or_default(),
+            r.ok,
+            opt(r.peak_force_n),
+            opt(r.max_load_ratio_c0),
+            opt(r.max_d_val),
+            opt(r.utilisation),
+            opt(r.l10h_h),
+            r.pass
+                .map(|p| if p { "pass" } else { "fail" })
+                .unwrap_or(""),
+            r.wall_s,
+            r.error.clone().unwrap_or_default().replace('"', "'")
+        ));
+    }
+    std::fs::write(out.join("summary.csv"), csv).map_err(|e| format!("{}: {e}", out.display()))
+}

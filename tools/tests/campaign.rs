@@ -1,0 +1,150 @@
+//! `amb campaign` on the quickstart campaign (expander, 2 sets × 2 speeds, shared
+//! memory): every run finishes with a record and an analysis; doubling the backup
+//! bearings' friction coefficient halves the time the inner races need to synchronise
+//! with the rotor (the race's angular acceleration is μ N r / I); `--resume` runs
+//! nothing again; `--shard` takes its share; a bad set is refused naming the key.
+
+use serde_json::Value;
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+fn root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
+}
+
+fn campaign(out: &Path, extra: &[&str]) -> (bool, Value, String) {
+    let o = Command::new(env!("CARGO_BIN_EXE_amb"))
+        .current_dir(root())
+        .args(["campaign", "configs/campaigns/quickstart.toml", "--out"])
+        .arg(out)
+        .arg("--json")
+        .args(extra)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr).to_string();
+    let v = serde_json::from_slice(&o.stdout).unwrap_or(Value::Null);
+    (o.status.success(), v, err)
+}
+
+fn sync_time(out: &Path, id: &str) -> f64 {
+    let a: Value = serde_json::from_slice(
+        &std::fs::read(out.join("runs").join(id).join("analysis.json")).unwrap(),
+    )
+    .unwrap();
+    a["overall"]["last_sync_time_s"].as_f64().unwrap()
+}
+
+#[test]
+fn the_quickstart_campaign_runs_resumes_and_shards() {
+    let out = std::env::temp_dir().join(format!("amb-campaign-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&out);
+    let (ok, s, err) = campaign(&out, &["--jobs", "2"]);
+    assert!(ok, "{err}");
+    let runs = s["runs"].as_array().unwrap();
+    assert_eq!(runs.len(), 4, "{s}");
+    for r in runs {
+        assert_eq!(r["ok"], true, "{r}");
+        let peak = r["peak_force_n"].as_f64().unwrap();
+        assert!(peak > 100.0 && peak < 30_500.0, "{r}");
+        assert!(Path::new(r["record"].as_str().unwrap()).exists());
+    }
+    let rig = std::fs::read_to_string(out.join("runs/friction-x2-3000rpm/rig.toml")).unwrap();
+    let doc: toml::Table = toml::from_str(&rig).unwrap();
+    assert_eq!(
+        doc["backup_bearings"][1]["friction_coefficient"].as_float(),
+        Some(0.2)
+    );
+    for rpm in [3000, 6000] {
+        let nominal = sync_time(&out, &format!("nominal-{rpm}rpm"));
+        let doubled = sync_time(&out, &format!("friction-x2-{rpm}rpm"));
+        assert!(
+            doubled < 0.75 * nominal && doubled > 0.25 * nominal,
+            "{rpm} rpm: sync {doubled} s with 2 μ vs {nominal} s"
+        );
+    }
+    assert!(sync_time(&out, "nominal-6000rpm") > sync_time(&out, "nominal-3000rpm"));
+    let csv = std::fs::read_to_string(out.join("summary.csv")).unwrap();
+    assert_eq!(csv.lines().count(), 5, "{csv}");
+
+    // Resume: nothing runs again, the same rows come back.
+    let (ok, s2, err) = campaign(&out, &["--resume"]);
+    assert!(ok, "{err}");
+    assert_eq!(s2["resumed"], 4);
+    assert_eq!(s2["runs"], s["runs"]);
+
+    // Shard 2 of 2: runs 1 and 3.
+    let out2 = out.join("shard");
+    let (ok, s3, err) = campaign(&out2, &["--shard", "2/2"]);
+    assert!(ok, "{err}");
+    let ids: Vec<&str> = s3["runs"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|r| r["id"].as_str().unwrap())
+        .collect();
+    assert_eq!(ids, ["nominal-6000rpm", "friction-x2-6000rpm"]);
+    let _ = std::fs::remove_dir_all(&out);
+}
+
+#[test]
+fn bad_campaigns_are_refused_with_what_is_wrong() {
+    let dir = std::env::temp_dir().join(format!("amb-campaign-bad-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let base = std::fs::read_to_string(root().join("configs/campaigns/quickstart.toml")).unwrap();
+    let base = base
+        .replace("../rigs/", &format!("{}/configs/rigs/", root().display()))
+        .replace(
+            "../scenarios/",
+            &format!("{}/configs/scenarios/", root().display()),
+        );
+    for (from, to, word) in [
+        (
+            "friction_coefficient\" = 0.2",
+            "friction_coeff\" = 0.2",
+            "backup_bearings.0.friction_coeff",
+        ),
+        (
+            "speed_rpm = [3000.0, 6000.0]",
+            "speed_rpm = []",
+            "grid.speed_rpm",
+        ),
+        (
+            "speed_rpm = [3000.0, 6000.0]",
+            "speed_rpm = [3000.0, -1.0]",
+            "grid.speed_rpm[1]",
+        ),
+        ("name = \"friction-x2\"", "name = \"nominal\"", "twice"),
+        ("hold_s = 0.05", "hold_s = 0.05\nhold_ms = 50", "hold_ms"),
+    ] {
+        assert!(base.contains(from), "{from}");
+        let f = dir.join("c.toml");
+        std::fs::write(&f, base.replacen(from, to, 1)).unwrap();
+        let o = Command::new(env!("CARGO_BIN_EXE_amb"))
+            .args(["campaign"])
+            .arg(&f)
+            .args(["--out"])
+            .arg(dir.join("out"))
+            .arg("--dry-run")
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&o.stderr);
+        // --dry-run checks the spec; a bad set path shows when the run files are made.
+        if o.status.success() {
+            let o = Command::new(env!("CARGO_BIN_EXE_amb"))
+                .args(["campaign"])
+                .arg(&f)
+                .args(["--out"])
+                .arg(dir.join("out"))
+                .output()
+                .unwrap();
+            let err = String::from_utf8_lossy(&o.stderr);
+            assert_eq!(o.status.code(), Some(2), "{to}: {err}");
+            assert!(err.contains(word), "{to}: {err}");
+        } else {
+            assert_eq!(o.status.code(), Some(2), "{to}: {err}");
+            assert!(err.contains(word), "{to}: {err}");
+        }
+        assert!(!err.contains("panicked"));
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
