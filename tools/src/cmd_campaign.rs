@@ -5,12 +5,16 @@ use crate::campaign::spec::Campaign;
 use std::path::PathBuf;
 
 #[derive(Debug, clap::Args)]
+#[command(args_conflicts_with_subcommands = true, subcommand_negates_reqs = true)]
 pub struct CampaignArgs {
+    #[command(subcommand)]
+    pub cmd: Option<CampaignCmd>,
     /// Campaign file (configs/campaigns/*.toml).
-    pub spec: PathBuf,
+    #[arg(required = true)]
+    pub spec: Option<PathBuf>,
     /// Output folder: runs/<id>/ (rig, scenario, record, analysis), summary.csv/json.
-    #[arg(long)]
-    pub out: PathBuf,
+    #[arg(long, required = true)]
+    pub out: Option<PathBuf>,
     /// Runs at a time (each is two processes).
     #[arg(long, default_value_t = 1)]
     pub jobs: usize,
@@ -30,6 +34,18 @@ pub struct CampaignArgs {
     pub json: bool,
 }
 
+#[derive(Debug, clap::Subcommand)]
+pub enum CampaignCmd {
+    /// Merge the output folders of `--shard I/N` invocations into one summary.
+    Merge {
+        /// The shards' output folders.
+        #[arg(required = true)]
+        dirs: Vec<PathBuf>,
+        #[arg(long)]
+        out: PathBuf,
+    },
+}
+
 fn shard(s: &str) -> Result<(usize, usize), String> {
     let err = || format!("--shard `{s}`: I/N with 1 ≤ I ≤ N");
     let (i, n) = s.split_once('/').ok_or_else(err)?;
@@ -44,7 +60,22 @@ fn shard(s: &str) -> Result<(usize, usize), String> {
 }
 
 pub fn cmd_campaign(a: &CampaignArgs) -> Result<(), String> {
-    let c = Campaign::load(&a.spec)?;
+    if let Some(CampaignCmd::Merge { dirs, out }) = &a.cmd {
+        let s = runner::merge(dirs, out)?;
+        println!(
+            "campaign {}: {} runs from {} shards ({} failed); {}",
+            s.campaign,
+            s.runs.len(),
+            dirs.len(),
+            s.failed,
+            out.join("summary.csv").display()
+        );
+        return Ok(());
+    }
+    let (Some(spec), Some(out)) = (&a.spec, &a.out) else {
+        return Err("amb campaign SPEC --out DIR (or amb campaign merge DIR… --out DIR)".into());
+    };
+    let c = Campaign::load(spec)?;
     if a.jobs == 0 || a.jobs > 64 {
         return Err(format!("--jobs {}: between 1 and 64", a.jobs));
     }
@@ -52,7 +83,7 @@ pub fn cmd_campaign(a: &CampaignArgs) -> Result<(), String> {
         return Err("--run-timeout must be positive".into());
     }
     let o = RunOptions {
-        out: a.out.clone(),
+        out: out.clone(),
         jobs: a.jobs,
         resume: a.resume,
         shard: a.shard.as_deref().map(shard).transpose()?,
@@ -67,12 +98,24 @@ pub fn cmd_campaign(a: &CampaignArgs) -> Result<(), String> {
     }
     crate::rig_link::signals::install();
     let quiet = a.json;
+    // A bar on a terminal (runs done, elapsed, ETA); plain lines in a log.
+    use std::io::IsTerminal;
+    let bar = (!quiet && std::io::stderr().is_terminal()).then(|| {
+        let b = indicatif::ProgressBar::new(0);
+        b.set_style(
+            indicatif::ProgressStyle::with_template(
+                "{bar:30} {pos}/{len} runs, {elapsed} elapsed, ETA {eta} {msg}",
+            )
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+        );
+        b
+    });
     let s = runner::run_all(&c, &o, &|r, done, total| {
         if quiet {
             return;
         }
-        match &r.error {
-            None => eprintln!(
+        let line = match &r.error {
+            None => format!(
                 "[{done}/{total}] {}: peak {:.0} N, D_val {:.1}, {} ({:.1} s)",
                 r.id,
                 r.peak_force_n.unwrap_or(f64::NAN),
@@ -84,9 +127,20 @@ pub fn cmd_campaign(a: &CampaignArgs) -> Result<(), String> {
                 },
                 r.wall_s
             ),
-            Some(e) => eprintln!("[{done}/{total}] {}: failed: {e}", r.id),
+            Some(e) => format!("[{done}/{total}] {}: failed: {e}", r.id),
+        };
+        match &bar {
+            Some(b) => {
+                b.set_length(total as u64);
+                b.set_position(done as u64);
+                b.println(line);
+            }
+            None => eprintln!("{line}"),
         }
     })?;
+    if let Some(b) = &bar {
+        b.finish_and_clear();
+    }
     if a.json {
         println!(
             "{}",
@@ -100,7 +154,7 @@ pub fn cmd_campaign(a: &CampaignArgs) -> Result<(), String> {
             s.resumed,
             s.failed,
             s.wall_s,
-            a.out.join("summary.csv").display()
+            out.join("summary.csv").display()
         );
     }
     if s.failed > 0 {

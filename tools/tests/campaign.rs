@@ -83,6 +83,32 @@ fn the_quickstart_campaign_runs_resumes_and_shards() {
         .map(|r| r["id"].as_str().unwrap())
         .collect();
     assert_eq!(ids, ["nominal-6000rpm", "friction-x2-6000rpm"]);
+    // Shard 1 of 2 and merge: the whole campaign again, the same peaks (lockstep runs
+    // are deterministic).
+    let out1 = out.join("shard1");
+    let (ok, _, err) = campaign(&out1, &["--shard", "1/2"]);
+    assert!(ok, "{err}");
+    let merged = out.join("merged");
+    let o = Command::new(env!("CARGO_BIN_EXE_amb"))
+        .args(["campaign", "merge"])
+        .arg(&out1)
+        .arg(&out2)
+        .arg("--out")
+        .arg(&merged)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let m: Value =
+        serde_json::from_slice(&std::fs::read(merged.join("summary.json")).unwrap()).unwrap();
+    let peaks = |v: &Value| -> Vec<f64> {
+        v["runs"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|r| r["peak_force_n"].as_f64().unwrap())
+            .collect()
+    };
+    assert_eq!(peaks(&m), peaks(&s));
     let _ = std::fs::remove_dir_all(&out);
 }
 

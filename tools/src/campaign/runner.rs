@@ -201,7 +201,7 @@ fn finished(o: &RunOptions, run: &RunPlan) -> Option<Outcome> {
 }
 
 /// What a campaign invocation did.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct CampaignSummary {
     pub campaign: String,
     pub runs: Vec<Outcome>,
@@ -272,6 +272,56 @@ pub fn run_all(
         wall_s: t0.elapsed().as_secs_f64(),
     };
     write_summary(&o.out, &s)?;
+    Ok(s)
+}
+
+/// Merge the summaries of shard folders (`--shard I/N`) into one in `out`: every run
+/// once, in campaign order; shards of different campaigns, or the same run with
+/// different outcomes, are refused.
+pub fn merge(dirs: &[PathBuf], out: &Path) -> Result<CampaignSummary, String> {
+    let mut name: Option<String> = None;
+    let mut runs: std::collections::BTreeMap<usize, Outcome> = Default::default();
+    let mut wall = 0.0;
+    for d in dirs {
+        let p = d.join("summary.json");
+        let b = std::fs::read(&p).map_err(|e| format!("{}: {e}", p.display()))?;
+        let s: CampaignSummary =
+            serde_json::from_slice(&b).map_err(|e| format!("{}: {e}", p.display()))?;
+        match &name {
+            Some(n) if *n != s.campaign => {
+                return Err(format!(
+                    "{}: campaign `{}`, the others are `{n}`",
+                    p.display(),
+                    s.campaign
+                ))
+            }
+            _ => name = Some(s.campaign.clone()),
+        }
+        wall += s.wall_s;
+        for r in s.runs {
+            if let Some(old) = runs.get(&r.index) {
+                if old.id != r.id || old.ok != r.ok || old.peak_force_n != r.peak_force_n {
+                    return Err(format!(
+                        "{}: run {} ({}) differs from the same run in another shard",
+                        p.display(),
+                        r.index,
+                        r.id
+                    ));
+                }
+            }
+            runs.insert(r.index, r);
+        }
+    }
+    let runs: Vec<Outcome> = runs.into_values().collect();
+    let s = CampaignSummary {
+        campaign: name.unwrap_or_default(),
+        failed: runs.iter().filter(|r| !r.ok).count(),
+        runs,
+        resumed: 0,
+        wall_s: wall,
+    };
+    std::fs::create_dir_all(out).map_err(|e| format!("{}: {e}", out.display()))?;
+    write_summary(out, &s)?;
     Ok(s)
 }
 
