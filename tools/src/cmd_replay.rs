@@ -165,7 +165,10 @@ fn lines<'a>(names: &'a [String], t: &'a [f64], v: &'a [Vec<f64>]) -> Vec<crate:
 }
 
 #[cfg(not(feature = "plots"))]
-fn write_plots(_: &rig_io::recorder::replay::Replay, dir: &Path) -> Result<Vec<PathBuf>, String> {
+pub fn write_plots(
+    _: &rig_io::recorder::replay::Replay,
+    dir: &Path,
+) -> Result<Vec<PathBuf>, String> {
     Err(format!(
         "plots to {}: this amb was built without the `plots` feature; use --no-plots",
         dir.display()
@@ -175,7 +178,10 @@ fn write_plots(_: &rig_io::recorder::replay::Replay, dir: &Path) -> Result<Vec<P
 /// Positions, currents, speed (and the truth's contact forces and race speeds when the
 /// record has them) over time from the trigger, and the orbit at each AMB plane.
 #[cfg(feature = "plots")]
-fn write_plots(rep: &rig_io::recorder::replay::Replay, dir: &Path) -> Result<Vec<PathBuf>, String> {
+pub fn write_plots(
+    rep: &rig_io::recorder::replay::Replay,
+    dir: &Path,
+) -> Result<Vec<PathBuf>, String> {
     use crate::plot::{orbit, time_panels, Panel, Series};
     std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
     let t0 = crate::replay_severity::trigger_time_s(rep);

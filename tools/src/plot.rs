@@ -123,6 +123,18 @@ pub fn time_panels(
     panels: &[Panel<'_>],
     marker_t_s: Option<f64>,
 ) -> Result<(), String> {
+    x_panels(path, title, "t (s)", panels, marker_t_s)
+}
+
+/// As [`time_panels`], over another shared x axis described by `x_label` (each series'
+/// `t_s` holds its x values): a campaign's figures against drop speed.
+pub fn x_panels(
+    path: &Path,
+    title: &str,
+    x_label: &str,
+    panels: &[Panel<'_>],
+    marker_t_s: Option<f64>,
+) -> Result<(), String> {
     if panels.len() > MAX_PANELS {
         return Err(fail(
             path,
@@ -185,13 +197,14 @@ pub fn time_panels(
                 series: Vec::new(),
             };
             if let Some(area) = areas.first() {
-                draw_panel(area, &empty, t_range, (-1.0, 1.0), None, true)
+                draw_panel(area, &empty, t_range, (-1.0, 1.0), None, Some(x_label))
                     .map_err(|e| fail(path, e))?;
             }
             return Ok(());
         }
         for (i, ((panel, area), y_range)) in panels.iter().zip(&areas).zip(&y_ranges).enumerate() {
-            draw_panel(area, panel, t_range, *y_range, marker, i + 1 == n)
+            let last = (i + 1 == n).then_some(x_label);
+            draw_panel(area, panel, t_range, *y_range, marker, last)
                 .map_err(|e| fail(path, format!("panel \"{}\": {e}", panel.title)))?;
         }
         Ok(())
@@ -418,8 +431,9 @@ fn draw_panel(
     t_range: (f64, f64),
     y_range: (f64, f64),
     marker: Option<f64>,
-    last: bool,
+    x_desc: Option<&str>,
 ) -> Result<(), String> {
+    let last = x_desc.is_some();
     let x_label_area = if last {
         X_LABEL_AREA_PX + TIME_AXIS_DESC_HEIGHT_PX
     } else {
@@ -444,8 +458,8 @@ fn draw_panel(
         .max_light_lines(4)
         .label_style((FONT, LABEL_FONT_PX))
         .axis_desc_style((FONT, DESC_FONT_PX));
-    if last {
-        mesh.x_desc("t (s)");
+    if let Some(d) = x_desc {
+        mesh.x_desc(d);
     }
     mesh.draw().map_err(|e| e.to_string())?;
 
@@ -703,6 +717,18 @@ impl Cells {
 /// A tick value with as many decimals as an axis spanning `span` needs (its ticks are
 /// 1, 2 or 5 × 10^k apart, at least span / 20), trailing zeros dropped, no "-0".
 fn tick_label(v: f64, span: f64) -> String {
+    // Very small or very large values (lifetime utilisation ~1e-10, L10h ~1e6 h) read
+    // better in scientific notation than as a row of zeros.
+    let mag = v.abs().max(span.abs());
+    if mag != 0.0 && !(1e-3..1e6).contains(&mag) {
+        let digits =
+            ((mag / span.abs().max(f64::MIN_POSITIVE)).log10().ceil() as usize).clamp(1, 6);
+        return if v == 0.0 {
+            "0".into()
+        } else {
+            format!("{v:.digits$e}")
+        };
+    }
     let decimals = (2.0 - span.log10().floor()).clamp(0.0, 12.0) as usize;
     let mut s = format!("{v:.decimals$}");
     if s.contains('.') {

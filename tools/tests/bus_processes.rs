@@ -275,9 +275,17 @@ fn a_killed_controller_makes_the_amplifiers_switch_off_and_the_rotor_drops() {
     let p = json(&wait(p, Duration::from_secs(30), "amb plant"), "amb plant");
     let trips = p["amp_trips_s"].as_array().unwrap();
     assert!(!trips.is_empty(), "{p}");
-    // The last trip is the dead controller's (an earlier one would be a stall).
+    // The last trip is the dead controller's (an earlier one would be a stall): it
+    // comes after the kill at ~1 s wall, so only while the plant kept real time (a
+    // machine overloaded by other work stretches 2 s of plant time over many seconds
+    // and starves the controller; the trip and the landing are still checked).
     let t = trips[trips.len() - 1].as_f64().unwrap();
-    assert!((0.4..1.9).contains(&t), "tripped at {t} s: {p}");
+    let wall = p["wall_s"].as_f64().unwrap();
+    if wall < 1.5 * p["simulated_s"].as_f64().unwrap() {
+        assert!((0.4..1.9).contains(&t), "tripped at {t} s: {p}");
+    } else {
+        eprintln!("plant fell behind real time ({wall} s wall): trip time not checked");
+    }
     for xy in p["final_bearing_xy_m"].as_array().unwrap() {
         let y = xy[1].as_f64().unwrap();
         assert!(y < -0.8 * clearance_m(), "not on the backup bearing: {p}");

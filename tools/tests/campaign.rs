@@ -65,6 +65,14 @@ fn the_quickstart_campaign_runs_resumes_and_shards() {
     assert!(sync_time(&out, "nominal-6000rpm") > sync_time(&out, "nominal-3000rpm"));
     let csv = std::fs::read_to_string(out.join("summary.csv")).unwrap();
     assert_eq!(csv.lines().count(), 5, "{csv}");
+    // The report: one file, the campaign plot and each drop's three plots embedded.
+    let html = std::fs::read_to_string(out.join("report.html")).unwrap();
+    assert_eq!(html.matches("data:image/png;base64,").count(), 1 + 4 * 3);
+    assert_eq!(html.matches("<tr><td class=\"l\">").count(), 4);
+    assert!(
+        !html.contains("src=\"http"),
+        "the report must be readable offline"
+    );
 
     // Resume: nothing runs again, the same rows come back.
     let (ok, s2, err) = campaign(&out, &["--resume"]);

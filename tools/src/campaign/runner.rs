@@ -171,6 +171,8 @@ pub fn run_one(
             .map_err(|e| format!("{path}: severity: {e}"))?;
         let json = serde_json::to_vec_pretty(&report).map_err(|e| e.to_string())?;
         std::fs::write(dir.join("analysis.json"), json).map_err(|e| e.to_string())?;
+        #[cfg(feature = "plots")]
+        crate::cmd_replay::write_plots(&rep, &dir.join("plots"))?;
         out.peak_force_n = report
             .bearings
             .iter()
@@ -272,6 +274,8 @@ pub fn run_all(
         wall_s: t0.elapsed().as_secs_f64(),
     };
     write_summary(&o.out, &s)?;
+    #[cfg(feature = "plots")]
+    super::report::write(c, &s, &o.out)?;
     Ok(s)
 }
 

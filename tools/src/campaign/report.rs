@@ -1,0 +1,155 @@
+//! The campaign report: one self-contained HTML file (`report.html`, PNG plots embedded
+//! as data URLs, readable offline) with the campaign's figures against drop speed per
+//! parameter set (000_… Figs. 11–14: F_max, lifetime utilisation, D_val, L10h), the
+//! table of runs with pass/fail, and each drop's orbit and contact plots.
+
+use super::runner::{CampaignSummary, Outcome};
+use super::spec::Campaign;
+use crate::plot::{x_panels, Panel, Series};
+use base64::Engine;
+use std::fmt::Write;
+use std::path::{Path, PathBuf};
+
+fn esc(s: &str) -> String {
+    s.replace('&', "&amp;")
+        .replace('<', "&lt;")
+        .replace('>', "&gt;")
+        .replace('"', "&quot;")
+}
+
+fn img(path: &Path) -> Option<String> {
+    let b = std::fs::read(path).ok()?;
+    Some(format!(
+        "<img alt=\"{}\" src=\"data:image/png;base64,{}\">",
+        esc(&path.file_name()?.to_string_lossy()),
+        base64::engine::general_purpose::STANDARD.encode(b)
+    ))
+}
+
+fn num(v: Option<f64>, f: impl Fn(f64) -> String) -> String {
+    v.map(f).unwrap_or_else(|| "–".into())
+}
+
+/// The figures against drop speed, one line per parameter set.
+fn campaign_plot(c: &Campaign, s: &CampaignSummary, path: &Path) -> Result<(), String> {
+    let sets: Vec<&str> = c.file.sets.iter().map(|x| x.name.as_str()).collect();
+    let col = |set: &str, f: &dyn Fn(&Outcome) -> Option<f64>| -> (Vec<f64>, Vec<f64>) {
+        let mut v: Vec<(f64, f64)> = s
+            .runs
+            .iter()
+            .filter(|r| r.set == set && r.ok)
+            .map(|r| (r.speed_rpm, f(r).unwrap_or(f64::NAN)))
+            .collect();
+        v.sort_by(|a, b| a.0.total_cmp(&b.0));
+        v.into_iter().unzip()
+    };
+    type Getter = Box<dyn Fn(&Outcome) -> Option<f64>>;
+    let figures: Vec<(&str, &str, Getter)> = vec![
+        (
+            "peak contact force F_max",
+            "force (kN)",
+            Box::new(|r| r.peak_force_n.map(|f| f * 1e-3)),
+        ),
+        ("peak load / C0", "ratio", Box::new(|r| r.max_load_ratio_c0)),
+        ("D_val", "D_val", Box::new(|r| r.max_d_val)),
+        (
+            "lifetime utilisation",
+            "utilisation",
+            Box::new(|r| r.utilisation),
+        ),
+        (
+            "L10h of the critical contact",
+            "L10h (h)",
+            Box::new(|r| r.l10h_h),
+        ),
+    ];
+    let data: Vec<Vec<(Vec<f64>, Vec<f64>)>> = figures
+        .iter()
+        .map(|(_, _, g)| sets.iter().map(|set| col(set, g.as_ref())).collect())
+        .collect();
+    let panels: Vec<Panel<'_>> = figures
+        .iter()
+        .zip(&data)
+        .map(|((title, y, _), per_set)| Panel {
+            title,
+            y_label: y,
+            series: per_set
+                .iter()
+                .zip(&sets)
+                .map(|((x, v), name)| Series {
+                    label: name,
+                    t_s: x,
+                    v,
+                })
+                .collect(),
+        })
+        .collect();
+    x_panels(
+        path,
+        &format!("campaign {}", c.file.campaign.name),
+        "drop speed (rpm)",
+        &panels,
+        None,
+    )
+}
+
+/// Write `out/report.html` (and `out/campaign.png`); returns the report's path.
+pub fn write(c: &Campaign, s: &CampaignSummary, out: &Path) -> Result<PathBuf, String> {
+    let png = out.join("campaign.png");
+    campaign_plot(c, s, &png)?;
+    let f = &c.file.campaign;
+    let passed = s.runs.iter().filter(|r| r.pass == Some(true)).count();
+    let mut h = String::new();
+    let _ = write!(
+        h,
+        "<!doctype html>\n<html lang=\"en\"><head><meta charset=\"utf-8\"><title>campaign {name}</title>\n\
+<style>body{{font-family:sans-serif;margin:2em;max-width:1250px}}table{{border-collapse:collapse}}\
+td,th{{border:1px solid #bbb;padding:3px 8px;text-align:right}}th{{background:#eee}}\
+td.l{{text-align:left}}.fail{{color:#b00;font-weight:bold}}img{{max-width:100%}}</style></head><body>\n\
+<h1>Campaign {name}</h1>\n<p>{desc}</p>\n<p>{n} runs, {failed} failed to run, {passed} pass the severity limits; rig <code>{rig}</code>, \
+recorded at {rate} Hz.</p>\n<h2>Against drop speed</h2>\n{img}\n<h2>Runs</h2>\n<table>\n\
+<tr><th>run</th><th>set</th><th>speed (rpm)</th><th>F_max (N)</th><th>F/C0</th><th>D_val</th><th>utilisation</th><th>L10h (h)</th><th>verdict</th></tr>\n",
+        name = esc(&f.name),
+        desc = esc(&f.description),
+        n = s.runs.len(),
+        failed = s.failed,
+        rig = esc(&f.rig.display().to_string()),
+        rate = f.record_rate_hz,
+        img = img(&png).unwrap_or_default(),
+    );
+    for r in &s.runs {
+        let verdict = match (&r.error, r.pass) {
+            (Some(e), _) => format!("<span class=\"fail\">not run: {}</span>", esc(e)),
+            (None, Some(true)) => "pass".into(),
+            (None, Some(false)) => "<span class=\"fail\">FAIL</span>".into(),
+            (None, None) => "–".into(),
+        };
+        let _ = writeln!(
+            h,
+            "<tr><td class=\"l\"><a href=\"#{id}\">{id}</a></td><td class=\"l\">{set}</td><td>{rpm:.0}</td><td>{f}</td><td>{c0}</td><td>{d}</td><td>{u}</td><td>{l}</td><td class=\"l\">{verdict}</td></tr>",
+            id = esc(&r.id),
+            set = esc(&r.set),
+            rpm = r.speed_rpm,
+            f = num(r.peak_force_n, |x| format!("{x:.0}")),
+            c0 = num(r.max_load_ratio_c0, |x| format!("{x:.3}")),
+            d = num(r.max_d_val, |x| format!("{x:.1}")),
+            u = num(r.utilisation, |x| format!("{x:.3e}")),
+            l = num(r.l10h_h, |x| format!("{x:.3e}")),
+        );
+    }
+    h.push_str("</table>\n<h2>Drops</h2>\n");
+    for r in &s.runs {
+        let _ = writeln!(h, "<h3 id=\"{id}\">{id}</h3>", id = esc(&r.id));
+        let dir = out.join("runs").join(&r.id).join("plots");
+        for name in ["orbit.png", "contact.png", "controller.png"] {
+            if let Some(i) = img(&dir.join(name)) {
+                h.push_str(&i);
+                h.push('\n');
+            }
+        }
+    }
+    h.push_str("</body></html>\n");
+    let p = out.join("report.html");
+    std::fs::write(&p, h).map_err(|e| format!("{}: {e}", p.display()))?;
+    Ok(p)
+}
