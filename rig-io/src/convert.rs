@@ -25,6 +25,20 @@ pub fn state_code(s: State) -> u8 {
     }
 }
 
+/// The name of a state code as logs and records write it (`coast-down`, `e-stop`…).
+pub fn state_name(c: u8) -> &'static str {
+    match c {
+        0 => "landed",
+        1 => "levitating",
+        2 => "levitated",
+        3 => "spinning",
+        4 => "dropped",
+        5 => "coast-down",
+        6 => "e-stop",
+        _ => "unknown",
+    }
+}
+
 pub fn state_from_code(c: u8) -> Option<State> {
     Some(match c {
         0 => State::Landed,

@@ -11,6 +11,7 @@
 //! gives a report of the first and the largest differences.
 
 use amb_controller::{Controller, ControllerConfig, SensorSample};
+use rig_io::convert;
 use rig_io::recorder::replay::Replay;
 use serde::Serialize;
 
@@ -47,19 +48,6 @@ pub struct DiffReport {
     /// way round), first one.
     pub first_command_mismatch: Option<Difference>,
     pub identical: bool,
-}
-
-fn state_name(s: amb_controller::State) -> &'static str {
-    use amb_controller::State::*;
-    match s {
-        Landed => "landed",
-        Levitating => "levitating",
-        Levitated => "levitated",
-        Spinning => "spinning",
-        Dropped => "dropped",
-        CoastDown => "coast-down",
-        EStop => "e-stop",
-    }
 }
 
 /// Replay `rec` through a controller built from `ctrl`.
@@ -145,7 +133,10 @@ pub fn diff(rec: &Replay, ctrl: &ControllerConfig) -> Result<DiffReport, String>
             }
         }
         if let Some((state, mask)) = &s.state {
-            let (st, m) = (state_name(out.state), out.enable_mask.0);
+            let (st, m) = (
+                convert::state_name(convert::state_code(out.state)),
+                out.enable_mask.0,
+            );
             if st != state || m != *mask {
                 same = false;
                 r.state_differences += 1;

@@ -153,31 +153,25 @@ fn bad_campaigns_are_refused_with_what_is_wrong() {
         assert!(base.contains(from), "{from}");
         let f = dir.join("c.toml");
         std::fs::write(&f, base.replacen(from, to, 1)).unwrap();
-        let o = Command::new(env!("CARGO_BIN_EXE_amb"))
-            .args(["campaign"])
-            .arg(&f)
-            .args(["--out"])
-            .arg(dir.join("out"))
-            .arg("--dry-run")
-            .output()
-            .unwrap();
-        let err = String::from_utf8_lossy(&o.stderr);
         // --dry-run checks the spec; a bad set path shows when the run files are made.
-        if o.status.success() {
-            let o = Command::new(env!("CARGO_BIN_EXE_amb"))
-                .args(["campaign"])
+        let run = |dry: bool| {
+            let mut c = Command::new(env!("CARGO_BIN_EXE_amb"));
+            c.args(["campaign"])
                 .arg(&f)
                 .args(["--out"])
-                .arg(dir.join("out"))
-                .output()
-                .unwrap();
-            let err = String::from_utf8_lossy(&o.stderr);
-            assert_eq!(o.status.code(), Some(2), "{to}: {err}");
-            assert!(err.contains(word), "{to}: {err}");
-        } else {
-            assert_eq!(o.status.code(), Some(2), "{to}: {err}");
-            assert!(err.contains(word), "{to}: {err}");
+                .arg(dir.join("out"));
+            if dry {
+                c.arg("--dry-run");
+            }
+            c.output().unwrap()
+        };
+        let mut o = run(true);
+        if o.status.success() {
+            o = run(false);
         }
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{to}: {err}");
+        assert!(err.contains(word), "{to}: {err}");
         assert!(!err.contains("panicked"));
     }
     let _ = std::fs::remove_dir_all(&dir);

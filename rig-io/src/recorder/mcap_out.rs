@@ -12,6 +12,7 @@ use super::inputs::{CommandRecord, COMMAND_SCHEMA};
 use super::proto;
 use super::sample::{RecordSample, TRUTH_BEARINGS, TRUTH_UNITS};
 use super::window::{RecordSink, TriggerCause};
+use crate::convert::state_name;
 use mcap::records::{MessageHeader, Metadata};
 use mcap::{Attachment, WriteOptions, Writer};
 use serde::Serialize;
@@ -236,19 +237,6 @@ struct EventMsg<'a> {
     cycle: u64,
     kind: &'a str,
     text: &'a str,
-}
-
-fn state_name(c: u8) -> &'static str {
-    match c {
-        0 => "landed",
-        1 => "levitating",
-        2 => "levitated",
-        3 => "spinning",
-        4 => "dropped",
-        5 => "coast-down",
-        6 => "e-stop",
-        _ => "unknown",
-    }
 }
 
 /// position, sensor, current command, current measured, speed, state, events,

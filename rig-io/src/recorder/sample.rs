@@ -42,6 +42,22 @@ pub struct BearingTruth {
     pub units: u8,
 }
 
+impl From<&crate::message::TruthMsg> for BearingTruth {
+    fn from(t: &crate::message::TruthMsg) -> BearingTruth {
+        BearingTruth {
+            normal_force_n: t.normal_force_n,
+            tangential_force_n: t.tangential_force_n,
+            penetration_m: t.penetration_m,
+            race_speed_rad_s: t.race_speed_rad_s,
+            unit_force_n: t.unit_force_n,
+            roller_speed_rad_s: t.roller_speed_rad_s,
+            x_m: t.x_m,
+            y_m: t.y_m,
+            units: t.units,
+        }
+    }
+}
+
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct RecordSample {
     /// Controller cycle (64-bit, extended from the wire).

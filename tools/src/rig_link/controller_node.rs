@@ -266,20 +266,7 @@ impl<B: Bus> ControllerNode<B> {
             Message::Sensor(m) => return self.cycle(&m),
             Message::Truth(t) => {
                 if let Some(slot) = self.truth.get_mut(t.bearing as usize) {
-                    *slot = (
-                        Some(t.cycle),
-                        BearingTruth {
-                            normal_force_n: t.normal_force_n,
-                            tangential_force_n: t.tangential_force_n,
-                            penetration_m: t.penetration_m,
-                            race_speed_rad_s: t.race_speed_rad_s,
-                            unit_force_n: t.unit_force_n,
-                            roller_speed_rad_s: t.roller_speed_rad_s,
-                            x_m: t.x_m,
-                            y_m: t.y_m,
-                            units: t.units,
-                        },
-                    );
+                    *slot = (Some(t.cycle), BearingTruth::from(&t));
                 }
             }
             _ => {}
