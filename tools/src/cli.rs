@@ -110,6 +110,10 @@ enum Cmd {
     Controller(crate::cmd_bus::ControllerArgs),
     /// Operator commands over the bus from a script (`--exec "levitate; wait levitated"`).
     Operator(crate::cmd_bus::OperatorArgs),
+    /// The operator console: a terminal UI on the bus (state, speed, orbits, currents,
+    /// alarms, drop counter; arm, levitate, spin, drop, brake, coast, estop, reset), or
+    /// a script without the UI (`--exec`).
+    Console(crate::console::ConsoleArgs),
     /// A virtual drop-test campaign: every run of the grid as plant and controller
     /// processes on a bus with the recorder on, analysed; summary CSV and JSON.
     Campaign(crate::cmd_campaign::CampaignArgs),
@@ -259,6 +263,8 @@ pub fn main() -> ExitCode {
         Cmd::Plant(a) => crate::cmd_bus::cmd_plant(&a),
         Cmd::Controller(a) => crate::cmd_bus::cmd_controller(&a),
         Cmd::Operator(a) => crate::cmd_bus::cmd_operator(&a),
+        // Its own exit codes: 1 for a refusal or a timeout, 2 for bad input.
+        Cmd::Console(a) => return crate::console::cmd_console(&a),
         Cmd::Bus(c) => crate::cmd_bus::cmd_bus(&c),
     };
     match r {

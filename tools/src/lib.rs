@@ -15,6 +15,7 @@ pub mod cmd_analyze;
 pub mod cmd_bus;
 pub mod cmd_campaign;
 pub mod cmd_replay;
+pub mod console;
 pub mod drop_sim;
 pub mod mcap_log;
 #[cfg(feature = "plots")]

@@ -8,10 +8,15 @@
 //! `brake [<seconds to rest>]`, `coast`, `estop`, `reset`, `status`,
 //! `wait <state>` (`landed`, `levitating`, `levitated`, `spinning`, `dropped`,
 //! `coast-down`, `e-stop`; `stopped` = landed after a coast-down), `wait speed <rpm>`
-//! (|speed| within 1 % or 10 rpm), each `wait` optionally followed by `within <s>`
+//! (|speed| within 1 % or 10 rpm; `wait speed` alone: the last `spin` setpoint, else
+//! the controller's), each `wait` optionally followed by `within <s>`
 //! (default 120 s, wall), `wait ready` (the controller is receiving sensor samples:
 //! its heartbeat's cycle count runs; a levitate before that is refused because the
 //! speed is unknown), and `sleep <s>`.
+//!
+//! The node drains what the bus holds, then sleeps for a millisecond: it never spins
+//! on the bus (it shares the machine with the loop). A [`Hooks`] tap sees every
+//! message it decodes (the console's model) and may cancel a running wait.
 
 use amb_controller::{BearingAxis, DropPattern, OperatorCommand, State};
 use rig_io::codec::{Decoder, Encoder, Frames, Shape};
@@ -32,8 +37,9 @@ pub enum Step {
         stopped: bool,
         within_s: f64,
     },
+    /// `rpm: None`: the last spin setpoint (this node's, else the controller's).
     WaitSpeed {
-        rpm: f64,
+        rpm: Option<f64>,
         within_s: f64,
     },
     WaitReady {
@@ -66,6 +72,12 @@ fn num(tok: Option<&&str>, what: &str, cmd: &str) -> Result<f64, String> {
     }
     Ok(v)
 }
+
+/// The script's commands (for the error that names an unknown one).
+const KNOWN: [&str; 12] = [
+    "arm", "levitate", "spin", "drop", "brake", "coast", "estop", "e-stop", "reset", "status",
+    "wait", "sleep",
+];
 
 /// Parse a script; the error names the command and what is wrong with it.
 pub fn parse_script(text: &str) -> Result<Vec<Step>, String> {
@@ -137,9 +149,15 @@ pub fn parse_script(text: &str) -> Result<Vec<Step>, String> {
                 }
                 Step::Sleep(s)
             }
-            "wait" if t.len() >= 2 && t[1] == "speed" => Step::WaitSpeed {
-                rpm: num(t.get(2), "speed (rpm)", cmd)?,
-                within_s: within(t.get(3..).unwrap_or(&[]))?,
+            "wait" if t.len() >= 2 && t[1] == "speed" => match t.get(2) {
+                None | Some(&"within") => Step::WaitSpeed {
+                    rpm: None,
+                    within_s: within(&t[2..])?,
+                },
+                Some(_) => Step::WaitSpeed {
+                    rpm: Some(num(t.get(2), "speed (rpm)", cmd)?),
+                    within_s: within(&t[3..])?,
+                },
             },
             "wait" if t.len() >= 2 && t[1] == "ready" => Step::WaitReady {
                 within_s: within(&t[2..])?,
@@ -154,9 +172,13 @@ pub fn parse_script(text: &str) -> Result<Vec<Step>, String> {
                     within_s: within(&t[2..])?,
                 }
             }
-            _ => {
+            w if KNOWN.contains(&w) => {
+                return Err(format!("`{cmd}`: wrong number of arguments for `{w}`"))
+            }
+            w => {
                 return Err(format!(
-                    "`{cmd}`: unknown command or wrong number of arguments"
+                    "`{cmd}`: unknown command `{w}` ({})",
+                    KNOWN.join(", ")
                 ))
             }
         };
@@ -173,6 +195,20 @@ pub struct Answer {
     pub ack: OperatorAckMsg,
 }
 
+/// What a host (the console) hangs on an operator node.
+pub struct Hooks {
+    /// Sees every message the node decodes.
+    pub tap: Box<dyn FnMut(&Message)>,
+    /// Asked while waiting or sleeping: `true` ends the wait with [`CANCELLED`].
+    pub cancel: Box<dyn Fn() -> bool>,
+}
+
+/// The error of a wait that [`Hooks::cancel`] ended.
+pub const CANCELLED: &str = "cancelled";
+
+/// Frames handled at most before a wait looks at its clock again.
+const DRAIN_MAX: usize = 4096;
+
 /// An operator node.
 pub struct Operator<B: Bus> {
     bus: B,
@@ -187,6 +223,13 @@ pub struct Operator<B: Bus> {
     pub alarms: Vec<rig_io::message::AlarmMsg>,
     /// Seen a coast-down since the last `wait stopped`.
     coasted: bool,
+    /// The last accepted `spin` setpoint of this node, rad/s.
+    last_spin_rad_s: Option<f64>,
+    /// The speed setpoint in the controller's last command frame, rad/s.
+    controller_setpoint_rad_s: Option<f64>,
+    hooks: Option<Hooks>,
+    /// Heartbeats received.
+    beats: u64,
 }
 
 impl<B: Bus> Operator<B> {
@@ -205,16 +248,42 @@ impl<B: Bus> Operator<B> {
             status: None,
             alarms: Vec::new(),
             coasted: false,
+            last_spin_rad_s: None,
+            controller_setpoint_rad_s: None,
+            hooks: None,
+            beats: 0,
         }
     }
 
-    /// Receive for up to `wait`; returns an ack if one for `seq` came.
-    fn pump(&mut self, wait: Duration, seq: Option<u8>) -> Result<Option<OperatorAckMsg>, String> {
-        let Some(f) = self.bus.recv(Some(wait)).map_err(|e| e.to_string())? else {
-            return Ok(None);
+    /// Hang a tap and a cancel check on this node.
+    pub fn set_hooks(&mut self, hooks: Hooks) {
+        self.hooks = Some(hooks);
+    }
+
+    /// This node's number.
+    pub fn node(&self) -> u8 {
+        self.node
+    }
+
+    /// The bus' name.
+    pub fn bus_name(&self) -> &str {
+        self.bus.name()
+    }
+
+    fn cancelled(&self) -> bool {
+        self.hooks.as_ref().is_some_and(|h| (h.cancel)())
+    }
+
+    /// One decoded frame; returns the ack for `seq` if it is one.
+    fn handle(&mut self, f: &rig_io::Frame, seq: Option<u8>) -> Option<OperatorAckMsg> {
+        let Ok(Some(m)) = self.dec.decode(f) else {
+            return None;
         };
-        match self.dec.decode(&f) {
-            Ok(Some(Message::Status(s))) => {
+        if let Some(h) = &mut self.hooks {
+            (h.tap)(&m);
+        }
+        match m {
+            Message::Status(s) => {
                 if matches!(
                     convert::state_from_code(s.state),
                     Some(State::CoastDown | State::Dropped)
@@ -222,16 +291,48 @@ impl<B: Bus> Operator<B> {
                     self.coasted = true;
                 }
                 self.status = Some(s);
+                self.beats += 1;
             }
-            Ok(Some(Message::Alarm(a))) => self.alarms.push(a),
-            Ok(Some(Message::OperatorAck(a)))
-                if a.dest_node == self.node && Some(a.sequence) == seq =>
-            {
-                return Ok(Some(a));
+            Message::Command(c) => self.controller_setpoint_rad_s = Some(c.speed_setpoint_rad_s),
+            Message::Alarm(a) => {
+                // Bounded: a long session keeps the latest alarms.
+                if self.alarms.len() >= 256 {
+                    self.alarms.remove(0);
+                }
+                self.alarms.push(a)
+            }
+            Message::OperatorAck(a) if a.dest_node == self.node && Some(a.sequence) == seq => {
+                return Some(a);
             }
             _ => {}
         }
-        Ok(None)
+        None
+    }
+
+    /// Receive for up to `wait`: drain what the bus holds, then sleep for a
+    /// millisecond (never spin); returns an ack if one for `seq` came.
+    fn pump(&mut self, wait: Duration, seq: Option<u8>) -> Result<Option<OperatorAckMsg>, String> {
+        let deadline = Instant::now() + wait;
+        loop {
+            for _ in 0..DRAIN_MAX {
+                let Some(f) = self.bus.recv(None).map_err(|e| e.to_string())? else {
+                    break;
+                };
+                if let Some(a) = self.handle(&f, seq) {
+                    return Ok(Some(a));
+                }
+            }
+            let now = Instant::now();
+            if now >= deadline {
+                return Ok(None);
+            }
+            std::thread::sleep((deadline - now).min(Duration::from_millis(1)));
+        }
+    }
+
+    /// Listen for `wait` (what the tap sees, heartbeats, alarms) without a command.
+    pub fn listen(&mut self, wait: Duration) -> Result<(), String> {
+        self.pump(wait, None).map(|_| ())
     }
 
     /// Send a command and wait (up to `timeout`) for its acknowledgement.
@@ -294,6 +395,9 @@ impl<B: Bus> Operator<B> {
                     return Ok(s);
                 }
             }
+            if self.cancelled() {
+                return Err(CANCELLED.into());
+            }
             if Instant::now() >= deadline {
                 return Err(match self.status {
                     Some(s) => format!(
@@ -313,84 +417,156 @@ impl<B: Bus> Operator<B> {
         }
     }
 
+    /// A heartbeat sent after this call began (not one from before the last command
+    /// took effect).
+    pub fn fresh_status(&mut self, within: Duration) -> Result<StatusMsg, String> {
+        let n0 = self.beats;
+        let deadline = Instant::now() + within;
+        loop {
+            if let (Some(s), true) = (self.status, self.beats > n0) {
+                return Ok(s);
+            }
+            if Instant::now() >= deadline {
+                return Err(format!(
+                    "no status from a controller on {} within {:.1} s",
+                    self.bus.name(),
+                    within.as_secs_f64()
+                ));
+            }
+            self.pump(Duration::from_millis(5), None)?;
+        }
+    }
+
     /// Run a parsed script, printing one line per step to `log`. Stops at the first
     /// refusal or timeout (the error says which step).
     pub fn run(&mut self, steps: &[Step], log: &mut dyn std::io::Write) -> Result<(), String> {
         for (i, s) in steps.iter().enumerate() {
-            let line = match s {
-                Step::Command(c) => {
-                    let a = self.command(*c, Duration::from_secs(5))?;
-                    let l = format!("{c:?}: {}", a.text);
-                    if !a.accepted {
-                        let _ = writeln!(log, "[{i}] {l}");
-                        return Err(format!("step {i}: {l}"));
-                    }
-                    if matches!(c, OperatorCommand::Drop { .. }) {
-                        self.coasted = true;
-                    }
-                    l
+            match self.run_step(i, s) {
+                Ok(line) => {
+                    let _ = writeln!(log, "[{i}] {line}");
                 }
-                Step::Status => {
-                    let st = self.wait_for(Duration::from_secs(2), |_, _| true)?;
-                    format!(
-                        "status: {:?}{}, {:.0} rpm, alarms {}, drops {}{}",
-                        convert::state_from_code(st.state),
-                        if st.armed { " (armed)" } else { "" },
-                        st.speed_rad_s / RPM,
-                        amb_controller::AlarmFlags(st.alarms),
-                        st.drop_counter,
-                        if st.recorder_fault {
-                            ", RECORDER FAULT (samples lost or not written)"
-                        } else {
-                            ""
-                        }
-                    )
+                Err(StepError::Refused(l)) => {
+                    let _ = writeln!(log, "[{i}] {l}");
+                    return Err(format!("step {i}: {l}"));
                 }
-                Step::WaitState {
-                    state,
-                    stopped,
-                    within_s,
-                } => {
-                    let want = convert::state_code(*state);
-                    // `stopped`: landed after this script's drop or a coast-down.
-                    let stopped = *stopped;
-                    let st = self
-                        .wait_for(Duration::from_secs_f64(*within_s), |s, coasted| {
-                            s.state == want && (!stopped || coasted)
-                        })
-                        .map_err(|e| format!("step {i}: wait {state:?}: {e}"))?;
-                    if stopped {
-                        self.coasted = false;
-                    }
-                    format!("reached {:?} at {:.0} rpm", state, st.speed_rad_s / RPM)
-                }
-                Step::WaitSpeed { rpm, within_s } => {
-                    let target = rpm * RPM;
-                    let tol = (0.01 * target.abs()).max(10.0 * RPM);
-                    let st = self
-                        .wait_for(Duration::from_secs_f64(*within_s), |s, _| {
-                            (s.speed_rad_s.abs() - target.abs()).abs() <= tol
-                        })
-                        .map_err(|e| format!("step {i}: wait speed {rpm}: {e}"))?;
-                    format!("speed {:.0} rpm", st.speed_rad_s / RPM)
-                }
-                Step::WaitReady { within_s } => {
-                    let st = self
-                        .wait_for(Duration::from_secs_f64(*within_s), |s, _| s.cycle > 0)
-                        .map_err(|e| format!("step {i}: wait ready: {e}"))?;
-                    format!("controller ready at cycle {}", st.cycle)
-                }
-                Step::Sleep(s) => {
-                    let end = Instant::now() + Duration::from_secs_f64(*s);
-                    while Instant::now() < end {
-                        self.pump(Duration::from_millis(20), None)?;
-                    }
-                    format!("slept {s} s")
-                }
-            };
-            let _ = writeln!(log, "[{i}] {line}");
+                Err(StepError::Failed(e)) => return Err(e),
+            }
         }
         Ok(())
+    }
+
+    /// Run step `i` of a script: the line it reports, or why it failed.
+    pub fn run_step(&mut self, i: usize, s: &Step) -> Result<String, StepError> {
+        Ok(match s {
+            Step::Command(c) => {
+                let a = self.command(*c, Duration::from_secs(5))?;
+                let l = format!("{c:?}: {}", a.text);
+                if !a.accepted {
+                    return Err(StepError::Refused(l));
+                }
+                match c {
+                    OperatorCommand::Drop { .. } => self.coasted = true,
+                    OperatorCommand::Spin { speed_rad_s } => {
+                        self.last_spin_rad_s = Some(*speed_rad_s)
+                    }
+                    _ => {}
+                }
+                l
+            }
+            Step::Status => {
+                let st = self.fresh_status(Duration::from_secs(2))?;
+                format!(
+                    "status: {:?}{}, {:.0} rpm, alarms {}, drops {}{}",
+                    convert::state_from_code(st.state),
+                    if st.armed { " (armed)" } else { "" },
+                    st.speed_rad_s / RPM,
+                    amb_controller::AlarmFlags(st.alarms),
+                    st.drop_counter,
+                    if st.recorder_fault {
+                        ", RECORDER FAULT (samples lost or not written)"
+                    } else {
+                        ""
+                    }
+                )
+            }
+            Step::WaitState {
+                state,
+                stopped,
+                within_s,
+            } => {
+                let want = convert::state_code(*state);
+                // `stopped`: landed after this script's drop or a coast-down.
+                let stopped = *stopped;
+                let st = self
+                    .wait_for(Duration::from_secs_f64(*within_s), |s, coasted| {
+                        s.state == want && (!stopped || coasted)
+                    })
+                    .map_err(|e| format!("step {i}: wait {state:?}: {e}"))?;
+                if stopped {
+                    self.coasted = false;
+                }
+                format!("reached {:?} at {:.0} rpm", state, st.speed_rad_s / RPM)
+            }
+            Step::WaitSpeed { rpm, within_s } => {
+                let target = match rpm {
+                    Some(r) => r * RPM,
+                    None => self
+                        .last_spin_rad_s
+                        .or(self.controller_setpoint_rad_s)
+                        .ok_or_else(|| {
+                            format!(
+                                "step {i}: wait speed: no speed setpoint known yet (`spin <rpm>` first, or `wait speed <rpm>`)"
+                            )
+                        })?,
+                };
+                let tol = (0.01 * target.abs()).max(10.0 * RPM);
+                let st = self
+                    .wait_for(Duration::from_secs_f64(*within_s), |s, _| {
+                        (s.speed_rad_s.abs() - target.abs()).abs() <= tol
+                    })
+                    .map_err(|e| format!("step {i}: wait speed {:.0}: {e}", target / RPM))?;
+                format!("speed {:.0} rpm", st.speed_rad_s / RPM)
+            }
+            Step::WaitReady { within_s } => {
+                let st = self
+                    .wait_for(Duration::from_secs_f64(*within_s), |s, _| s.cycle > 0)
+                    .map_err(|e| format!("step {i}: wait ready: {e}"))?;
+                format!("controller ready at cycle {}", st.cycle)
+            }
+            Step::Sleep(s) => {
+                let end = Instant::now() + Duration::from_secs_f64(*s);
+                while Instant::now() < end {
+                    if self.cancelled() {
+                        return Err(StepError::Failed(CANCELLED.into()));
+                    }
+                    self.pump(Duration::from_millis(20), None)?;
+                }
+                format!("slept {s} s")
+            }
+        })
+    }
+}
+
+/// Why a step did not complete.
+#[derive(Debug, Clone, PartialEq)]
+pub enum StepError {
+    /// The controller refused the command: the line with its reason.
+    Refused(String),
+    /// A wait timed out or was cancelled, no answer came, or the bus failed.
+    Failed(String),
+}
+
+impl From<String> for StepError {
+    fn from(e: String) -> StepError {
+        StepError::Failed(e)
+    }
+}
+
+impl std::fmt::Display for StepError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            StepError::Refused(s) | StepError::Failed(s) => f.write_str(s),
+        }
     }
 }
 
@@ -415,6 +591,35 @@ mod tests {
             parse_script("wait ready within 4").unwrap(),
             vec![Step::WaitReady { within_s: 4.0 }]
         );
+        // The script: `wait speed` alone is the last spin setpoint.
+        let s = parse_script(
+            "levitate; wait levitated; spin 20000; wait speed; drop all; wait stopped",
+        )
+        .unwrap();
+        assert_eq!(
+            s[3],
+            Step::WaitSpeed {
+                rpm: None,
+                within_s: 120.0
+            }
+        );
+        assert_eq!(
+            parse_script("wait speed; wait speed within 9; wait speed 300 within 2").unwrap(),
+            vec![
+                Step::WaitSpeed {
+                    rpm: None,
+                    within_s: 120.0
+                },
+                Step::WaitSpeed {
+                    rpm: None,
+                    within_s: 9.0
+                },
+                Step::WaitSpeed {
+                    rpm: Some(300.0),
+                    within_s: 2.0
+                },
+            ]
+        );
         for (bad, word) in [
             ("wait ready within 0", "positive"),
             ("spin", "spin"),
@@ -422,7 +627,9 @@ mod tests {
             ("drop amb 0 z", "axis `z`"),
             ("wait floating", "floating"),
             ("wait landed within -1", "positive"),
-            ("fly", "unknown command"),
+            ("fly", "unknown command `fly`"),
+            ("levitate now", "wrong number of arguments for `levitate`"),
+            ("wait speed fast", "`fast` is not a number"),
         ] {
             let e = parse_script(bad).unwrap_err();
             assert!(e.contains(word), "{bad}: {e}");
