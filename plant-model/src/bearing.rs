@@ -130,10 +130,13 @@ impl BackupBearing {
                 .as_ref()
                 .and_then(|p| p.elastomer.as_ref())
                 .and_then(|e| {
-                    Some(ElastomerRing {
-                        prony: e.prony.clone()?,
-                        g_m: ring_geometry_factor(e.mean_diameter_m, e.width_m, e.thickness_m),
-                    })
+                    let prony = e.prony.clone()?;
+                    let g_m = match (e.static_stiffness_n_m, e.width_m, e.thickness_m) {
+                        (Some(k), _, _) => k / prony.e_inf_pa,
+                        (None, Some(w), Some(h)) => ring_geometry_factor(e.mean_diameter_m, w, h),
+                        _ => return None,
+                    };
+                    Some(ElastomerRing { prony, g_m })
                 }),
             planetary,
             static_load_rating_n: c.static_load_rating_n,

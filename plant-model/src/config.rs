@@ -402,8 +402,16 @@ pub struct ElastomerRingConfig {
     /// path to a material file relative to the rig file.
     pub material: String,
     pub mean_diameter_m: f64,
-    pub width_m: f64,
-    pub thickness_m: f64,
+    /// Ring geometry (001_… eq. 10); give both, or `static_stiffness_n_m` instead.
+    #[serde(default)]
+    pub width_m: Option<f64>,
+    #[serde(default)]
+    pub thickness_m: Option<f64>,
+    /// The ring's static (relaxed, E∞) stiffness, N/m, standing for a geometry that has
+    /// it: 001_… sweeps the rings by this value (Table 2, 0.5e6 … 1e9 N/m), the dynamic
+    /// stiffness then follows the material, k(t) = k_static · E(t)/E∞.
+    #[serde(default)]
+    pub static_stiffness_n_m: Option<f64>,
     /// Filled in at load time from the material file.
     #[serde(skip)]
     pub prony: Option<crate::elastomer::PronySeries>,
@@ -665,6 +673,22 @@ impl RigConfig {
     /// files are looked up relative to the current directory.
     pub fn from_toml_str(text: &str, file: &str) -> Result<RigConfig, ConfigError> {
         Self::from_toml_str_at(text, file, None)
+    }
+
+    /// Parse and validate without loading material files: elastomer rings are then left
+    /// out of the plant. For reading a record's attached rig file (its bearings'
+    /// geometry and ratings) where the material files are not at hand.
+    pub fn from_toml_str_without_materials(
+        text: &str,
+        file: &str,
+    ) -> Result<RigConfig, ConfigError> {
+        let cfg: RigConfig = parse_toml(text, file)?;
+        cfg.validate().map_err(|(key, message)| ConfigError {
+            file: file.into(),
+            key,
+            message,
+        })?;
+        Ok(cfg)
     }
 
     /// As [`from_toml_str`](Self::from_toml_str), with material files looked up
@@ -1072,9 +1096,21 @@ impl RigConfig {
                         );
                     }
                     if let Some(e) = &p.elastomer {
-                        v.positive(&format!("{kp}.elastomer.mean_diameter_m"), e.mean_diameter_m);
-                        v.positive(&format!("{kp}.elastomer.width_m"), e.width_m);
-                        v.positive(&format!("{kp}.elastomer.thickness_m"), e.thickness_m);
+                        let ek = format!("{kp}.elastomer");
+                        v.positive(&format!("{ek}.mean_diameter_m"), e.mean_diameter_m);
+                        match (e.width_m, e.thickness_m, e.static_stiffness_n_m) {
+                            (Some(w), Some(h), None) => {
+                                v.positive(&format!("{ek}.width_m"), w);
+                                v.positive(&format!("{ek}.thickness_m"), h);
+                            }
+                            (None, None, Some(k)) => {
+                                v.positive(&format!("{ek}.static_stiffness_n_m"), k)
+                            }
+                            _ => v.fail(
+                                &ek,
+                                "give width_m and thickness_m, or static_stiffness_n_m (not both)",
+                            ),
+                        }
                     }
                     if let Some(d) = &p.roller_drag {
                         v.non_negative(&format!("{kp}.roller_drag.f0"), d.f0);

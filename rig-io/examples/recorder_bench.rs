@@ -66,6 +66,7 @@ fn main() {
         keep: 2,
         delevitation_m: 1.0,
         stopped_below_rad_s: 1.0,
+        trigger_at_start: false,
     };
     let info = RecordInfo {
         rig: "bench".into(),

@@ -17,7 +17,7 @@ use crate::message::{kind_of, Message, KINDS};
 const OPERATOR_PAYLOAD: usize = layout::OPERATOR_COMMAND.payload_len;
 
 /// Most classic parts of one message.
-pub const MAX_PARTS: usize = 8;
+pub const MAX_PARTS: usize = 10;
 
 /// The frame shape of a bus (see [`crate::layout`]).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Deserialize)]

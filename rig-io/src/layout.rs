@@ -687,7 +687,7 @@ pub const PLANT_TRUTH: MessageLayout = MessageLayout {
     name: "PlantTruth",
     fd_id: 0x380,
     classic_id: 0x780,
-    payload_len: 48,
+    payload_len: 60,
     sender: Sender::Rig,
     comment: "Co-simulated plant only: one backup bearing's contact truth per cycle, for the drop recorder.",
     signals: &[
@@ -708,6 +708,10 @@ pub const PLANT_TRUTH: MessageLayout = MessageLayout {
         int("RollerSpeed3", 39, 24, true, TRUTH_SPEED_LSB_RAD_S, "rad/s", "planetary unit 3 roller speed"),
         int("X", 42, 24, true, POSITION_LSB_M, "m", "rotor centre relative to the bearing centre, plant frame"),
         int("Y", 45, 24, true, POSITION_LSB_M, "m", "rotor centre relative to the bearing centre, plant frame (y up)"),
+        int("UnitForce4", 48, 24, false, FORCE_LSB_N, "N", "planetary unit 4 normal force"),
+        int("UnitForce5", 51, 24, false, FORCE_LSB_N, "N", "planetary unit 5 normal force"),
+        int("RollerSpeed4", 54, 24, true, TRUTH_SPEED_LSB_RAD_S, "rad/s", "planetary unit 4 roller speed"),
+        int("RollerSpeed5", 57, 24, true, TRUTH_SPEED_LSB_RAD_S, "rad/s", "planetary unit 5 roller speed"),
     ],
 };
 

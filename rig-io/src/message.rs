@@ -120,14 +120,23 @@ pub struct TruthMsg {
     pub y_m: f64,
 }
 
-/// Planetary units per bearing on the wire.
-pub const TRUTH_UNITS: usize = 4;
-const UNIT_FORCES: [&str; TRUTH_UNITS] = ["UnitForce0", "UnitForce1", "UnitForce2", "UnitForce3"];
+/// Planetary units per bearing on the wire (the 6-unit bearings of 000_…/001_…).
+pub const TRUTH_UNITS: usize = 6;
+const UNIT_FORCES: [&str; TRUTH_UNITS] = [
+    "UnitForce0",
+    "UnitForce1",
+    "UnitForce2",
+    "UnitForce3",
+    "UnitForce4",
+    "UnitForce5",
+];
 const ROLLER_SPEEDS: [&str; TRUTH_UNITS] = [
     "RollerSpeed0",
     "RollerSpeed1",
     "RollerSpeed2",
     "RollerSpeed3",
+    "RollerSpeed4",
+    "RollerSpeed5",
 ];
 
 /// Any message.

@@ -135,6 +135,11 @@ pub struct ControllerArgs {
     /// Keep recording until the rotor has landed and stopped (at most 600 s).
     #[arg(long)]
     pub until_stopped: bool,
+    /// Start a record with the first sample (no pretrigger): for runs that begin with
+    /// the rotor already released at speed (000_… section 7; `amb campaign` with
+    /// `start = "released"`).
+    #[arg(long)]
+    pub record_from_start: bool,
     /// Encoding of the records' messages: `protobuf` (compact and fast; Foxglove and
     /// Python `mcap-protobuf-support` decode it from the schema in the file) or `json`.
     #[arg(long, default_value = "protobuf", value_name = "protobuf|json")]
@@ -470,6 +475,7 @@ fn recorder_setup(
             keep: a.keep,
             delevitation_m,
             stopped_below_rad_s: 10.0 * std::f64::consts::PI / 30.0,
+            trigger_at_start: a.record_from_start,
         },
         RecordInfo {
             rig: rig.rig.name.clone(),

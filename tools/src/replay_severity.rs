@@ -21,8 +21,13 @@ pub fn bearing_infos(rep: &Replay) -> Result<Vec<BearingInfo>, String> {
         .rig_text
         .as_deref()
         .ok_or("the record has no rig.toml attachment")?;
-    let cfg = plant_model::config::RigConfig::from_toml_str(text, "rig.toml (attached)")
-        .map_err(|e| format!("attached rig.toml: {e}"))?;
+    // The bearings' geometry and ratings only: an elastomer ring's material file is not
+    // in the record.
+    let cfg = plant_model::config::RigConfig::from_toml_str_without_materials(
+        text,
+        "rig.toml (attached)",
+    )
+    .map_err(|e| format!("attached rig.toml: {e}"))?;
     let plant = plant_model::Plant::new(&cfg).map_err(|e| format!("attached rig.toml: {e}"))?;
     Ok(plant
         .bearings()

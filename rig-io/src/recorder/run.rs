@@ -29,6 +29,9 @@ pub struct RecorderConfig {
     pub delevitation_m: f64,
     /// "Stopped" (until-stopped mode): landed and slower than this, rad/s.
     pub stopped_below_rad_s: f64,
+    /// Start a record with the first sample (cause `start`): a run that begins with
+    /// the rotor already released, as the drop simulations of 000_… section 7 do.
+    pub trigger_at_start: bool,
 }
 
 /// Shared counters (atomics: the loop may read them every cycle).
@@ -210,7 +213,9 @@ fn writer(
             std::thread::sleep(Duration::from_millis(1));
             continue;
         };
-        let trigger = if s.events & EV_DROP != 0 {
+        let trigger = if prev.is_none() && cfg.trigger_at_start {
+            Some(TriggerCause::Start)
+        } else if s.events & EV_DROP != 0 {
             Some(TriggerCause::Drop)
         } else if s.events & EV_ALARM != 0 {
             Some(TriggerCause::Alarm(s.alarm_raised))

@@ -20,7 +20,7 @@ pub const MAX_SAMPLE_COMMANDS: usize = 4;
 
 /// Backup bearings and planetary units per bearing whose truth a record carries.
 pub const TRUTH_BEARINGS: usize = 2;
-pub const TRUTH_UNITS: usize = 4;
+pub const TRUTH_UNITS: usize = crate::message::TRUTH_UNITS;
 
 /// The co-simulated plant's truth for one backup bearing (the `PlantTruth` frames).
 #[derive(Debug, Clone, Copy, PartialEq, Default)]

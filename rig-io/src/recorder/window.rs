@@ -17,6 +17,8 @@ pub enum TriggerCause {
     Delevitation,
     /// An alarm was raised (flags).
     Alarm(u8),
+    /// The first sample of a run that starts released (`trigger_at_start`).
+    Start,
 }
 
 impl TriggerCause {
@@ -25,6 +27,7 @@ impl TriggerCause {
             TriggerCause::Drop => "drop".into(),
             TriggerCause::Delevitation => "delevitation".into(),
             TriggerCause::Alarm(a) => format!("alarm:{}", amb_controller::AlarmFlags(*a)),
+            TriggerCause::Start => "start".into(),
         }
     }
 }

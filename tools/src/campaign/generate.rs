@@ -2,7 +2,7 @@
 //! the scenario (the base scenario's `[scenario]`, `[initial]` and `[drive]`, the
 //! campaign's sequence as its steps).
 
-use super::spec::{AfterDrop, Campaign, RunPlan};
+use super::spec::{AfterDrop, Campaign, RunPlan, Start};
 use amb_controller::{BearingAxis, DropPattern};
 
 /// Put `value` at `path` (`a.b.0.c`) into `doc`; the key must exist (a typo in a
@@ -12,6 +12,16 @@ pub fn set_path(doc: &mut toml::Value, path: &str, value: toml::Value) -> Result
     let parts: Vec<&str> = path.split('.').collect();
     for (i, p) in parts.iter().enumerate() {
         let at = parts[..=i].join(".");
+        // A whole new table (an elastomer ring where the rig has none) may be added under
+        // an existing one; the rig's own validation checks its keys.
+        if i + 1 == parts.len() && value.is_table() {
+            if let toml::Value::Table(t) = cur {
+                if !t.contains_key(*p) {
+                    t.insert((*p).to_string(), value);
+                    return Ok(());
+                }
+            }
+        }
         let next = match cur {
             toml::Value::Table(t) => t.get_mut(*p),
             toml::Value::Array(a) => match p.parse::<usize>() {
@@ -50,9 +60,19 @@ pub fn set_path(doc: &mut toml::Value, path: &str, value: toml::Value) -> Result
     Ok(())
 }
 
-/// Flatten a set's `[sets.rig]` table into (dotted path, value) pairs: a key may itself
-/// be dotted (`"backup_bearings.0.friction" = 0.1`) or nested.
-fn flatten(prefix: &str, t: &toml::Table, out: &mut Vec<(String, toml::Value)>) {
+/// The value at a dotted path, if there is one.
+fn get_path<'a>(doc: &'a toml::Value, path: &str) -> Option<&'a toml::Value> {
+    path.split('.').try_fold(doc, |cur, p| match cur {
+        toml::Value::Table(t) => t.get(p),
+        toml::Value::Array(a) => a.get(p.parse::<usize>().ok()?),
+        _ => None,
+    })
+}
+
+/// Put a set's `[sets.rig]` table into the rig: a key may itself be dotted
+/// (`"backup_bearings.0.friction_coefficient" = 0.1`) or nested; a table the rig has is
+/// entered, one it lacks is put in whole.
+fn apply(doc: &mut toml::Value, prefix: &str, t: &toml::Table) -> Result<(), String> {
     for (k, v) in t {
         let p = if prefix.is_empty() {
             k.clone()
@@ -60,10 +80,13 @@ fn flatten(prefix: &str, t: &toml::Table, out: &mut Vec<(String, toml::Value)>) 
             format!("{prefix}.{k}")
         };
         match v {
-            toml::Value::Table(inner) => flatten(&p, inner, out),
-            other => out.push((p, other.clone())),
+            toml::Value::Table(inner) if get_path(doc, &p).is_some_and(|x| x.is_table()) => {
+                apply(doc, &p, inner)?
+            }
+            other => set_path(doc, &p, other.clone())?,
         }
     }
+    Ok(())
 }
 
 /// The rig file text of a run.
@@ -71,12 +94,9 @@ pub fn rig_text(c: &Campaign, base: &str, run: &RunPlan) -> Result<String, Strin
     let set = &c.file.sets[run.set];
     let mut doc: toml::Value =
         toml::from_str(base).map_err(|e| format!("{}: {e}", c.rig_path.display()))?;
-    let mut pairs = Vec::new();
-    flatten("", &set.rig, &mut pairs);
-    for (path, v) in pairs {
-        set_path(&mut doc, &path, v)
-            .map_err(|e| format!("{}: sets `{}`: {e}", c.path.display(), set.name))?;
-    }
+    apply(&mut doc, "", &c.file.rig).map_err(|e| format!("{}: [rig]: {e}", c.path.display()))?;
+    apply(&mut doc, "", &set.rig)
+        .map_err(|e| format!("{}: sets `{}`: {e}", c.path.display(), set.name))?;
     toml::to_string(&doc).map_err(|e| e.to_string())
 }
 
@@ -101,6 +121,15 @@ fn pattern_toml(p: DropPattern) -> String {
     }
 }
 
+/// A seed's fixed point in [0, 1) (splitmix64): the same seed, the same hold jitter.
+fn unit_interval(seed: u64) -> f64 {
+    let mut z = seed.wrapping_add(0x9E37_79B9_7F4A_7C15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^= z >> 31;
+    (z >> 11) as f64 / (1u64 << 53) as f64
+}
+
 /// The scenario text of a run.
 pub fn scenario_text(c: &Campaign, base: &str, run: &RunPlan) -> Result<String, String> {
     let sp = c.scenario_path.display();
@@ -119,20 +148,40 @@ pub fn scenario_text(c: &Campaign, base: &str, run: &RunPlan) -> Result<String, 
     } else {
         return Err(format!("{sp}: no [scenario] table"));
     }
-    if let Some(p) = c.file.sets[run.set].initial_position_m {
-        let t = doc
-            .entry("initial")
-            .or_insert_with(|| toml::Value::Table(toml::Table::new()));
-        if let toml::Value::Table(t) = t {
-            t.insert(
-                "position_m".into(),
-                toml::Value::Array(vec![toml::Value::Float(p[0]), toml::Value::Float(p[1])]),
-            );
-        }
+    let q = c.sequence_for(run.set);
+    let set = &c.file.sets[run.set];
+    let released = q.start == Start::Released;
+    let initial = doc
+        .entry("initial")
+        .or_insert_with(|| toml::Value::Table(toml::Table::new()));
+    let toml::Value::Table(initial) = initial else {
+        return Err(format!("{sp}: [initial] is not a table"));
+    };
+    let pair = |p: [f64; 2]| toml::Value::Array(vec![p[0].into(), p[1].into()]);
+    if let Some(p) = set.initial_position_m.or(q.initial_position_m) {
+        initial.insert("position_m".into(), pair(p));
+    }
+    if released {
+        // 000_… section 7: the drop begins at the drop speed, amplifiers off, the rotor
+        // released at its initial position with v0.
+        initial.insert("speed_rpm".into(), run.speed_rpm.into());
+        let v = set
+            .initial_velocity_m_s
+            .or(run.initial_velocity_m_s)
+            .or(q.initial_velocity_m_s);
+        initial.insert("velocity_m_s".into(), pair(v.unwrap_or([0.0; 2])));
     }
     let mut text = toml::to_string(&doc).map_err(|e| e.to_string())?;
-    let q = &c.file.sequence;
+    if released {
+        // The controller only watches and records; nothing to command.
+        let t = q.end_after_drop_s.unwrap_or(10.0);
+        text.push_str(&format!(
+            "\n[[steps]]\nat = {{ time_s = {t:?} }}\ndo = \"end\"\nnote = \"released {t} s ago\"\n"
+        ));
+        return Ok(text);
+    }
     let at_speed = run.speed_rpm * (1.0 - q.speed_tolerance);
+    let hold = q.hold_s + q.hold_jitter_s * run.seed.map(unit_interval).unwrap_or(0.0);
     text.push_str(&format!(
         r#"
 [[steps]]
@@ -151,7 +200,6 @@ pattern = {pattern}
 "#,
         settle = q.settle_s,
         rpm = run.speed_rpm,
-        hold = q.hold_s,
         pattern = pattern_toml(q.pattern),
     ));
     match q.after_drop {

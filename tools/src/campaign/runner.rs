@@ -5,7 +5,7 @@
 //! every N-th run from the I-th on, for a cluster's job array.
 
 use super::generate;
-use super::spec::{Campaign, RunPlan};
+use super::spec::{Campaign, RunPlan, Start};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
@@ -21,6 +21,14 @@ pub struct Outcome {
     pub set: String,
     pub speed_rpm: f64,
     pub seed: Option<u64>,
+    /// A swept set's name and value (the report plots against it).
+    #[serde(default)]
+    pub family: Option<String>,
+    #[serde(default)]
+    pub sweep_value: Option<f64>,
+    /// Largest radial displacement of the rotor from a backup-bearing centre, m.
+    #[serde(default)]
+    pub max_displacement_m: Option<f64>,
     /// The run finished and its record was analysed.
     pub ok: bool,
     pub error: Option<String>,
@@ -88,6 +96,9 @@ pub fn run_one(
         set,
         speed_rpm: run.speed_rpm,
         seed: run.seed,
+        family: c.file.sets[run.set].family.as_ref().map(|f| f.0.clone()),
+        sweep_value: c.file.sets[run.set].family.as_ref().map(|f| f.1),
+        max_displacement_m: None,
         ok: false,
         error: None,
         record: None,
@@ -110,7 +121,7 @@ pub fn run_one(
             .map_err(|e| e.to_string())?;
         let rec = dir.join("record");
         let bus = format!("shm:camp{}-{}", std::process::id(), run.index);
-        let q = &c.file.sequence;
+        let q = c.sequence_for(run.set);
         let f = &c.file.campaign;
         let mut ctrl = Command::new(&o.exe);
         ctrl.args(["controller"])
@@ -120,6 +131,9 @@ pub fn run_one(
         ctrl.args(["--json", "--record"]).arg(&rec);
         ctrl.args(["--record-rate", &f.record_rate_hz.to_string()]);
         ctrl.args(["--pretrigger", &f.pretrigger_s.to_string()]);
+        if q.start == Start::Released {
+            ctrl.arg("--record-from-start");
+        }
         match q.end_after_drop_s {
             Some(t) => ctrl.args(["--record-length", &(f.pretrigger_s + t + 1.0).to_string()]),
             None => ctrl.args([
@@ -178,6 +192,11 @@ pub fn run_one(
             .iter()
             .map(|b| b.peak.resultant_peak_n)
             .reduce(f64::max);
+        out.max_displacement_m = report
+            .bearings
+            .iter()
+            .map(|b| b.position.max_displacement_m)
+            .reduce(f64::max);
         out.max_load_ratio_c0 = report.overall.max_load_ratio_c0;
         out.max_d_val = Some(report.overall.max_d_val);
         out.utilisation = report.overall.utilisation;
@@ -200,6 +219,32 @@ fn finished(o: &RunOptions, run: &RunPlan) -> Option<Outcome> {
     let b = std::fs::read(p).ok()?;
     let v: Outcome = serde_json::from_slice(&b).ok()?;
     v.ok.then_some(v)
+}
+
+/// The elastomer material files beside the rig's folder (`<rig dir>/../materials`),
+/// copied to `runs/materials`: every run's rig file is in `runs/<id>/` and finds them
+/// where the original finds its own.
+fn copy_materials(c: &Campaign, runs: &Path) -> Result<(), String> {
+    let src = c
+        .rig_path
+        .parent()
+        .unwrap_or(Path::new("."))
+        .join("..")
+        .join("materials");
+    let Ok(dir) = std::fs::read_dir(&src) else {
+        return Ok(());
+    };
+    let dst = runs.join("materials");
+    std::fs::create_dir_all(&dst).map_err(|e| format!("{}: {e}", dst.display()))?;
+    for e in dir.flatten() {
+        let p = e.path();
+        if p.extension().is_some_and(|x| x == "toml") {
+            if let Some(name) = p.file_name() {
+                std::fs::copy(&p, dst.join(name)).map_err(|e| format!("{}: {e}", p.display()))?;
+            }
+        }
+    }
+    Ok(())
 }
 
 /// What a campaign invocation did.
@@ -234,6 +279,7 @@ pub fn run_all(
         generate::scenario_text(c, &sc_base, r)?;
     }
     std::fs::create_dir_all(o.out.join("runs")).map_err(|e| format!("{}: {e}", o.out.display()))?;
+    copy_materials(c, &o.out.join("runs"))?;
     let results: Mutex<Vec<Outcome>> = Mutex::new(Vec::new());
     let mut resumed = 0;
     let mut todo = Vec::new();
@@ -338,19 +384,22 @@ pub fn write_summary(out: &Path, s: &CampaignSummary) -> Result<(), String> {
     let j = serde_json::to_vec_pretty(s).map_err(|e| e.to_string())?;
     std::fs::write(out.join("summary.json"), j).map_err(|e| format!("{}: {e}", out.display()))?;
     let mut csv = String::from(
-        "id,set,speed_rpm,seed,ok,peak_force_n,max_load_ratio_c0,max_d_val,utilisation,l10h_h,pass,wall_s,error\n",
+        "id,set,family,sweep_value,speed_rpm,seed,ok,peak_force_n,max_load_ratio_c0,max_d_val,max_displacement_m,utilisation,l10h_h,pass,wall_s,error\n",
     );
     for r in &s.runs {
         csv.push_str(&format!(
-            "{},{},{},{},{},{},{},{},{},{},{},{:.3},\"{}\"\n",
+            "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{:.3},\"{}\"\n",
             r.id,
             r.set,
+            r.family.clone().unwrap_or_default(),
+            opt(r.sweep_value),
             r.speed_rpm,
             r.seed.map(|x| x.to_string()).unwrap_or_default(),
             r.ok,
             opt(r.peak_force_n),
             opt(r.max_load_ratio_c0),
             opt(r.max_d_val),
+            opt(r.max_displacement_m),
             opt(r.utilisation),
             opt(r.l10h_h),
             r.pass

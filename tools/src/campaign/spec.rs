@@ -14,7 +14,11 @@ pub struct CampaignFile {
     pub campaign: CampaignInfo,
     #[serde(default)]
     pub sequence: Sequence,
+    #[serde(default)]
     pub grid: Grid,
+    /// Rig values every run changes (dotted paths, as a set's), before the set's own.
+    #[serde(default)]
+    pub rig: toml::Table,
     /// Parameter sets; one set named `reference` without overrides when absent.
     #[serde(default)]
     pub sets: Vec<ParamSet>,
@@ -47,16 +51,31 @@ fn default_pretrigger() -> f64 {
 }
 
 /// What each run does: lift off, settle, spin to its speed, hold, drop, brake or coast,
-/// end.
+/// end — or, `start = "released"`, begin at the drop speed with the amplifiers off and
+/// the rotor at a given position and velocity (the simulations of 000_… section 7).
 #[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Sequence {
+    #[serde(default)]
+    pub start: Start,
+    /// `released`: rotor position relative to the backup-bearing centres at t = 0, m
+    /// (000_…: 50 % of the air gap).
+    #[serde(default)]
+    pub initial_position_m: Option<[f64; 2]>,
+    /// `released`: rotor velocity at t = 0, m/s (000_…: v0 in backward-whirl direction).
+    #[serde(default)]
+    pub initial_velocity_m_s: Option<[f64; 2]>,
     /// Levitated this long before the spin-up, s.
     #[serde(default = "d_settle")]
     pub settle_s: f64,
     /// Held at speed before the drop, s.
     #[serde(default = "d_hold")]
     pub hold_s: f64,
+    /// With seeds: each seed adds a uniform random part in [0, this) to `hold_s`, so
+    /// repeated drops meet the rotor at different phases of its unbalance, as repeated
+    /// drops on a rig do, s.
+    #[serde(default)]
+    pub hold_jitter_s: f64,
     /// At speed: within this fraction of the target.
     #[serde(default = "d_tol")]
     pub speed_tolerance: f64,
@@ -88,8 +107,12 @@ fn d_tol() -> f64 {
 impl Default for Sequence {
     fn default() -> Self {
         Sequence {
+            start: Start::LiftOff,
+            initial_position_m: None,
+            initial_velocity_m_s: None,
             settle_s: d_settle(),
             hold_s: d_hold(),
+            hold_jitter_s: 0.0,
             speed_tolerance: d_tol(),
             pattern: DropPattern::AllAxes,
             after_drop: AfterDrop::Brake,
@@ -97,6 +120,30 @@ impl Default for Sequence {
             end_after_drop_s: None,
         }
     }
+}
+
+/// How a run begins.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Start {
+    /// At rest on the backup bearings: arm, levitate, settle, spin up, hold, drop.
+    #[default]
+    LiftOff,
+    /// At the drop speed with the amplifiers off, at `initial_position_m` moving at
+    /// `initial_velocity_m_s`; the controller only records (from the first sample).
+    Released,
+}
+
+/// A set's changes to the sequence (002_…: the same rotor dropped with different
+/// patterns, braked or coasting).
+#[derive(Debug, Clone, Copy, PartialEq, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SequenceOverride {
+    pub pattern: Option<DropPattern>,
+    pub after_drop: Option<AfterDrop>,
+    pub seconds_to_rest: Option<f64>,
+    pub end_after_drop_s: Option<f64>,
+    pub hold_s: Option<f64>,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize)]
@@ -107,14 +154,19 @@ pub enum AfterDrop {
     Coast,
 }
 
-#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Default, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Grid {
-    /// Drop speeds, rpm.
+    /// Drop speeds, rpm (every set without its own `speed_rpm`).
+    #[serde(default)]
     pub speed_rpm: Vec<f64>,
     /// Sensor-noise seeds (the base scenario's when absent).
     #[serde(default)]
     pub seeds: Vec<u64>,
+    /// Released runs: starting velocities, m/s, each run once with each (001_… Table 1:
+    /// 0.05 and 0.049 m/s); the sets' or the sequence's when absent.
+    #[serde(default)]
+    pub initial_velocity_m_s: Vec<[f64; 2]>,
 }
 
 /// One parameter set: rig values by dotted path (`backup_bearings.0.friction`), and an
@@ -128,6 +180,35 @@ pub struct ParamSet {
     /// Rotor position relative to the backup-bearing centres at the start, m.
     #[serde(default)]
     pub initial_position_m: Option<[f64; 2]>,
+    /// `released`: the rotor's velocity at the start, m/s (000_… Table 2: v0).
+    #[serde(default)]
+    pub initial_velocity_m_s: Option<[f64; 2]>,
+    /// This set's drop speeds, rpm, instead of the grid's.
+    #[serde(default)]
+    pub speed_rpm: Option<Vec<f64>>,
+    /// This set's seeds instead of the grid's.
+    #[serde(default)]
+    pub seeds: Option<Vec<u64>>,
+    /// This set's changes to the sequence.
+    #[serde(default)]
+    pub sequence: SequenceOverride,
+    /// Expand into one set per value, each with the value at every key (001_…: an
+    /// elastomer's static stiffness swept, Table 2); named `<name>-<value>`.
+    #[serde(default)]
+    pub sweep: Option<Sweep>,
+    /// Filled in by the expansion: the swept set's name and its value.
+    #[serde(skip)]
+    pub family: Option<(String, f64)>,
+}
+
+/// A parameter swept over values: the same value at every key (dotted rig paths).
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Sweep {
+    pub keys: Vec<String>,
+    pub values: Vec<f64>,
+    /// What the value is, with its unit, for the report's axis.
+    pub label: String,
 }
 
 /// One run of the campaign.
@@ -139,6 +220,8 @@ pub struct RunPlan {
     pub set: usize,
     pub speed_rpm: f64,
     pub seed: Option<u64>,
+    /// The grid's starting velocity of this run (released runs), m/s.
+    pub initial_velocity_m_s: Option<[f64; 2]>,
 }
 
 /// A loaded campaign: the file and where its paths point.
@@ -166,8 +249,16 @@ impl Campaign {
                 name: "reference".into(),
                 rig: toml::Table::new(),
                 initial_position_m: None,
+                initial_velocity_m_s: None,
+                speed_rpm: None,
+                seeds: None,
+                sequence: SequenceOverride::default(),
+                sweep: None,
+                family: None,
             });
         }
+        file.sets = expand_sweeps(std::mem::take(&mut file.sets))
+            .map_err(|e| format!("{}: {e}", path.display()))?;
         let dir = path.parent().unwrap_or(Path::new("."));
         let c = Campaign {
             rig_path: dir.join(&file.campaign.rig),
@@ -183,21 +274,101 @@ impl Campaign {
         let p = self.path.display();
         let f = &self.file;
         let bad = |k: &str, m: String| Err(format!("{p}: {k}: {m}"));
-        if f.grid.speed_rpm.is_empty() {
-            return bad("grid.speed_rpm", "no drop speed".into());
+        let speeds = |key: String, v: &[f64]| -> Result<(), String> {
+            if v.is_empty() {
+                return bad(&key, "no drop speed".into());
+            }
+            for (i, s) in v.iter().enumerate() {
+                if !(s.is_finite() && *s > 0.0 && *s < 1e6) {
+                    return bad(&format!("{key}[{i}]"), format!("{s} is not a speed in rpm"));
+                }
+            }
+            Ok(())
+        };
+        if f.sets.iter().any(|s| s.speed_rpm.is_none()) {
+            speeds("grid.speed_rpm".into(), &f.grid.speed_rpm)?;
         }
-        for (i, s) in f.grid.speed_rpm.iter().enumerate() {
-            if !(s.is_finite() && *s > 0.0 && *s < 1e6) {
+        for (i, s) in f.sets.iter().enumerate() {
+            if let Some(v) = &s.speed_rpm {
+                speeds(format!("sets[{i}].speed_rpm"), v)?;
+            }
+        }
+        for i in 0..f.sets.len() {
+            self.validate_sequence(i)?;
+        }
+        if !(f.campaign.record_rate_hz >= 1750.0 && f.campaign.record_rate_hz.is_finite()) {
+            return bad(
+                "campaign.record_rate_hz",
+                format!("{} must be at least 1750 Hz", f.campaign.record_rate_hz),
+            );
+        }
+        if !(f.campaign.pretrigger_s >= 0.0 && f.campaign.pretrigger_s.is_finite()) {
+            return bad(
+                "campaign.pretrigger_s",
+                format!("{} must be ≥ 0", f.campaign.pretrigger_s),
+            );
+        }
+        let mut names = std::collections::BTreeSet::new();
+        for (i, s) in f.sets.iter().enumerate() {
+            if s.name.is_empty()
+                || s.name.starts_with('.')
+                || !s
+                    .name
+                    .chars()
+                    .all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_' || c == '.')
+            {
                 return bad(
-                    &format!("grid.speed_rpm[{i}]"),
-                    format!("{s} is not a speed in rpm"),
+                    &format!("sets[{i}].name"),
+                    format!("`{}`: letters, digits, -, _ and . only", s.name),
+                );
+            }
+            if !names.insert(s.name.clone()) {
+                return bad(&format!("sets[{i}].name"), format!("`{}` twice", s.name));
+            }
+        }
+        let mut ids = std::collections::BTreeSet::new();
+        for r in self.expand() {
+            if !ids.insert(r.id.clone()) {
+                return bad(
+                    "grid",
+                    format!("run `{}` twice (a speed or seed repeated)", r.id),
                 );
             }
         }
-        let sq = &f.sequence;
+        Ok(())
+    }
+
+    /// The sequence of set `i`: the campaign's with the set's changes.
+    pub fn sequence_for(&self, i: usize) -> Sequence {
+        let mut q = self.file.sequence;
+        let o = &self.file.sets[i].sequence;
+        if let Some(v) = o.pattern {
+            q.pattern = v;
+        }
+        if let Some(v) = o.after_drop {
+            q.after_drop = v;
+        }
+        if let Some(v) = o.seconds_to_rest {
+            q.seconds_to_rest = Some(v);
+        }
+        if let Some(v) = o.end_after_drop_s {
+            q.end_after_drop_s = Some(v);
+        }
+        if let Some(v) = o.hold_s {
+            q.hold_s = v;
+        }
+        q
+    }
+
+    fn validate_sequence(&self, i: usize) -> Result<(), String> {
+        let p = self.path.display();
+        let set = &self.file.sets[i];
+        let bad = |k: &str, m: String| Err(format!("{p}: {k} (set `{}`): {m}", set.name));
+        let sq = self.sequence_for(i);
         for (k, v) in [
             ("sequence.settle_s", sq.settle_s),
             ("sequence.hold_s", sq.hold_s),
+            ("sequence.hold_jitter_s", sq.hold_jitter_s),
         ] {
             if !(v.is_finite() && v >= 0.0) {
                 return bad(k, format!("{v} must be ≥ 0"));
@@ -219,34 +390,53 @@ impl Campaign {
                 return bad("sequence.seconds_to_rest", format!("{t} must be positive"));
             }
         }
-        if !(f.campaign.record_rate_hz >= 1750.0 && f.campaign.record_rate_hz.is_finite()) {
-            return bad(
-                "campaign.record_rate_hz",
-                format!("{} must be at least 1750 Hz", f.campaign.record_rate_hz),
-            );
+        let vec2 = |k: &str, v: Option<[f64; 2]>, max: f64| -> Result<(), String> {
+            match v {
+                Some(v) if !(v[0].is_finite() && v[1].is_finite() && v[0].hypot(v[1]) <= max) => {
+                    bad(
+                        k,
+                        format!("{v:?} must be finite, at most {max} in magnitude"),
+                    )
+                }
+                _ => Ok(()),
+            }
+        };
+        vec2(
+            "initial_position_m",
+            set.initial_position_m.or(sq.initial_position_m),
+            0.1,
+        )?;
+        vec2(
+            "initial_velocity_m_s",
+            set.initial_velocity_m_s.or(sq.initial_velocity_m_s),
+            10.0,
+        )?;
+        for v in &self.file.grid.initial_velocity_m_s {
+            vec2("grid.initial_velocity_m_s", Some(*v), 10.0)?;
         }
-        if !(f.campaign.pretrigger_s >= 0.0 && f.campaign.pretrigger_s.is_finite()) {
-            return bad(
-                "campaign.pretrigger_s",
-                format!("{} must be ≥ 0", f.campaign.pretrigger_s),
-            );
-        }
-        let mut names = std::collections::BTreeSet::new();
-        for (i, s) in f.sets.iter().enumerate() {
-            if s.name.is_empty()
-                || !s
-                    .name
-                    .chars()
-                    .all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_')
-            {
+        if sq.start == Start::Released {
+            if sq.after_drop != AfterDrop::Coast {
                 return bad(
-                    &format!("sets[{i}].name"),
-                    format!("`{}`: letters, digits, - and _ only", s.name),
+                    "sequence.after_drop",
+                    "a released run coasts (the drive and brake are off, as in 000_… section 7): set after_drop = \"coast\"".into(),
                 );
             }
-            if !names.insert(s.name.clone()) {
-                return bad(&format!("sets[{i}].name"), format!("`{}` twice", s.name));
+            if sq.end_after_drop_s.is_none() {
+                return bad(
+                    "sequence.end_after_drop_s",
+                    "a released run needs its length (000_…: 10 s)".into(),
+                );
             }
+        } else if set
+            .initial_velocity_m_s
+            .or(sq.initial_velocity_m_s)
+            .is_some()
+            || !self.file.grid.initial_velocity_m_s.is_empty()
+        {
+            return bad(
+                "initial_velocity_m_s",
+                "only a released run starts moving (start = \"released\")".into(),
+            );
         }
         Ok(())
     }
@@ -254,31 +444,83 @@ impl Campaign {
     /// Every run: sets × speeds × seeds, in that order.
     pub fn expand(&self) -> Vec<RunPlan> {
         let f = &self.file;
-        let seeds: Vec<Option<u64>> = if f.grid.seeds.is_empty() {
-            vec![None]
-        } else {
-            f.grid.seeds.iter().map(|s| Some(*s)).collect()
-        };
         let mut v = Vec::new();
         for (si, set) in f.sets.iter().enumerate() {
-            for &rpm in &f.grid.speed_rpm {
-                for &seed in &seeds {
-                    let mut id = format!("{}-{}rpm", set.name, rpm.round() as u64);
-                    if let Some(s) = seed {
-                        if seeds.len() > 1 {
-                            id.push_str(&format!("-s{s}"));
+            let seeds: Vec<Option<u64>> = match set.seeds.as_ref().unwrap_or(&f.grid.seeds) {
+                s if s.is_empty() => vec![None],
+                s => s.iter().map(|x| Some(*x)).collect(),
+            };
+            let vels: Vec<Option<[f64; 2]>> = if f.grid.initial_velocity_m_s.is_empty() {
+                vec![None]
+            } else {
+                f.grid
+                    .initial_velocity_m_s
+                    .iter()
+                    .map(|x| Some(*x))
+                    .collect()
+            };
+            for &rpm in set.speed_rpm.as_ref().unwrap_or(&f.grid.speed_rpm) {
+                for (vi, &vel) in vels.iter().enumerate() {
+                    for &seed in &seeds {
+                        let mut id = format!("{}-{}rpm", set.name, rpm.round() as u64);
+                        if vels.len() > 1 {
+                            id.push_str(&format!("-v{vi}"));
                         }
+                        if let Some(s) = seed {
+                            if seeds.len() > 1 {
+                                id.push_str(&format!("-s{s}"));
+                            }
+                        }
+                        v.push(RunPlan {
+                            id,
+                            index: v.len(),
+                            set: si,
+                            speed_rpm: rpm,
+                            seed,
+                            initial_velocity_m_s: vel,
+                        });
                     }
-                    v.push(RunPlan {
-                        id,
-                        index: v.len(),
-                        set: si,
-                        speed_rpm: rpm,
-                        seed,
-                    });
                 }
             }
         }
         v
+    }
+}
+
+/// Every set with a `sweep` becomes one set per value (`<name>-<value>`).
+fn expand_sweeps(sets: Vec<ParamSet>) -> Result<Vec<ParamSet>, String> {
+    let mut out = Vec::new();
+    for (i, s) in sets.into_iter().enumerate() {
+        let Some(sw) = s.sweep.clone() else {
+            out.push(s);
+            continue;
+        };
+        if sw.values.is_empty() || sw.keys.is_empty() {
+            return Err(format!("sets[{i}].sweep: needs keys and values"));
+        }
+        for (k, v) in sw.values.iter().enumerate() {
+            if !v.is_finite() {
+                return Err(format!("sets[{i}].sweep.values[{k}]: {v} is not a number"));
+            }
+            let mut x = s.clone();
+            x.sweep = None;
+            x.name = format!("{}-{}", s.name, value_name(*v));
+            x.family = Some((s.name.clone(), *v));
+            for key in &sw.keys {
+                x.rig.insert(key.clone(), toml::Value::Float(*v));
+            }
+            out.push(x);
+        }
+    }
+    Ok(out)
+}
+
+/// A swept value in a set name: `5e6`, `0.5`, `1.2e-4`.
+fn value_name(v: f64) -> String {
+    let s = format!("{v}");
+    if s.len() <= 6 {
+        s
+    } else {
+        format!("{v:e}")
     }
 }

@@ -187,7 +187,7 @@ pub fn build_plant(cfg: &RigConfig, scenario: &Scenario) -> Result<(Plant, u64),
     plant.set_initial(InitialCondition {
         speed_rad_s: scenario.initial.speed_rpm * RPM,
         position_m: p,
-        velocity_m_s: [0.0; 2],
+        velocity_m_s: scenario.initial.velocity_m_s,
     });
     Ok((plant, seed))
 }

@@ -12,6 +12,7 @@
 //!
 //! [initial]                        # optional: rotor at t = 0 (amplifiers off)
 //! position_m = [0.0, -0.09e-3]     # relative to the backup-bearing centres, plant frame (default centre)
+//! velocity_m_s = [0.0, 0.0]        # default at rest (000_… section 7 releases it with v0)
 //! speed_rpm = 0.0                  # default 0
 //!
 //! [drive.speed_controller]         # optional: the drive's speed loop when the rig file has none
@@ -116,6 +117,10 @@ pub struct InitialConfig {
     /// Rotor position relative to the backup-bearing centres, plant frame, m.
     #[serde(default)]
     pub position_m: [f64; 2],
+    /// Rotor velocity in the bearing planes, m/s: a rotor released in motion, as the
+    /// drop simulations of 000_… section 7 start (v0 in backward-whirl direction).
+    #[serde(default)]
+    pub velocity_m_s: [f64; 2],
     #[serde(default)]
     pub speed_rpm: f64,
 }
@@ -124,6 +129,7 @@ impl Default for InitialConfig {
     fn default() -> Self {
         InitialConfig {
             position_m: [0.0; 2],
+            velocity_m_s: [0.0; 2],
             speed_rpm: 0.0,
         }
     }
@@ -334,6 +340,13 @@ impl Scenario {
         let p = self.initial.position_m;
         if !(p[0].is_finite() && p[1].is_finite()) {
             return bad("initial.position_m", "must be finite".into());
+        }
+        let v = self.initial.velocity_m_s;
+        if !(v[0].is_finite() && v[1].is_finite() && v[0].hypot(v[1]) <= 10.0) {
+            return bad(
+                "initial.velocity_m_s",
+                format!("must be finite and at most 10 m/s (got {v:?})"),
+            );
         }
         if !(self.initial.speed_rpm.is_finite() && self.initial.speed_rpm >= 0.0) {
             return bad(
