@@ -347,6 +347,124 @@ pub fn write_plots(
             Some(0.0),
         )?;
         out.push(p);
+        // Rotor and unit speeds per bearing (001_… Fig. 6): each unit's roller speed
+        // times roller radius / contact radius on the rotor, so that a unit rolling
+        // without slip lies on the rotor's line; and each unit's normal force.
+        let nu = rep
+            .truth
+            .iter()
+            .flat_map(|x| x.unit_force_n.iter().map(Vec::len))
+            .max()
+            .unwrap_or(0);
+        if nu > 0 {
+            let rotor: Vec<f64> = rep
+                .truth
+                .iter()
+                .map(|x| {
+                    rep.samples
+                        .get(rep.samples.partition_point(|s| s.time_s < x.t_s))
+                        .map_or(f64::NAN, |s| s.speed_rad_s * 30.0 / std::f64::consts::PI)
+                })
+                .collect();
+            let unit_names: Vec<String> = std::iter::once("rotor".to_string())
+                .chain((0..nu).map(|u| format!("unit {u}")))
+                .collect();
+            let mut speed_cols: Vec<Vec<Vec<f64>>> = Vec::new();
+            let mut force_cols: Vec<Vec<Vec<f64>>> = Vec::new();
+            let mut bnames: Vec<String> = Vec::new();
+            for b in 0..nb {
+                let info = infos.as_ref().and_then(|v| v.get(b));
+                let ratio = info
+                    .map(|i| i.spin_radius_m / i.contact_radius_m)
+                    .filter(|r| r.is_finite() && *r > 0.0)
+                    .unwrap_or(f64::NAN);
+                let mut sp = vec![rotor.clone()];
+                let mut fo = Vec::new();
+                for u in 0..nu {
+                    let g = |v: &Vec<Vec<f64>>| {
+                        v.get(b).and_then(|w| w.get(u)).copied().unwrap_or(f64::NAN)
+                    };
+                    sp.push(
+                        rep.truth
+                            .iter()
+                            .map(|x| {
+                                g(&x.roller_speed_rad_s).abs() * ratio * 30.0 / std::f64::consts::PI
+                            })
+                            .collect(),
+                    );
+                    fo.push(
+                        rep.truth
+                            .iter()
+                            .map(|x| g(&x.unit_force_n) * 1e-3)
+                            .collect(),
+                    );
+                }
+                speed_cols.push(sp);
+                force_cols.push(fo);
+                bnames.push(info.map_or_else(|| format!("bearing {b}"), |i| i.name.clone()));
+            }
+            let speed_titles: Vec<String> = bnames
+                .iter()
+                .map(|n| format!("{n}: rotor and units (roller speed × r_roller / r_rotor)"))
+                .collect();
+            let force_titles: Vec<String> = bnames
+                .iter()
+                .map(|n| format!("{n}: normal force per unit"))
+                .collect();
+            let mut panels = Vec::new();
+            for b in 0..nb {
+                panels.push(Panel {
+                    title: &speed_titles[b],
+                    y_label: "speed (rpm)",
+                    series: lines(&unit_names, &tt, &speed_cols[b]),
+                });
+            }
+            for b in 0..nb {
+                panels.push(Panel {
+                    title: &force_titles[b],
+                    y_label: "force (kN)",
+                    series: lines(&unit_names[1..], &tt, &force_cols[b]),
+                });
+            }
+            let p = dir.join("units.png");
+            time_panels(&p, &format!("{title}: planetary units"), &panels, Some(0.0))?;
+            out.push(p);
+        }
+    }
+    // Radial displacement at each AMB plane against the rotor speed after the trigger
+    // (002_… Fig. 5: the coast-down read as a run-down through the critical speeds).
+    if na >= 2 && !after.is_empty() {
+        let mut idx = after.clone();
+        idx.sort_by(|&a, &b| rpm[a].total_cmp(&rpm[b]));
+        let x: Vec<f64> = idx.iter().map(|&i| rpm[i]).collect();
+        let disp: Vec<Vec<f64>> = (0..na / 2)
+            .map(|j| {
+                idx.iter()
+                    .map(|&i| pos[2 * j][i].hypot(pos[2 * j + 1][i]))
+                    .collect()
+            })
+            .collect();
+        let plane_names: Vec<String> = (0..na / 2)
+            .map(|j| {
+                rep.axes[2 * j]
+                    .strip_suffix("-x")
+                    .unwrap_or(&rep.axes[2 * j])
+                    .to_string()
+            })
+            .collect();
+        let p = dir.join("displacement-speed.png");
+        crate::plot::x_panels(
+            &p,
+            &format!("{title}: displacement against speed after the trigger"),
+            "rotor speed (rpm)",
+            &[Panel {
+                title: "radial displacement at the AMB planes",
+                y_label: "displacement (µm)",
+                series: lines(&plane_names, &x, &disp),
+            }],
+            None,
+        )?;
+        out.push(p);
     }
     Ok(out)
 }

@@ -26,6 +26,21 @@ fn campaign(out: &Path, extra: &[&str]) -> (bool, Value, String) {
     (o.status.success(), v, err)
 }
 
+fn campaign_file(spec: &Path, out: &Path) -> (bool, Value, String) {
+    let o = Command::new(env!("CARGO_BIN_EXE_amb"))
+        .current_dir(root())
+        .arg("campaign")
+        .arg(spec)
+        .arg("--out")
+        .arg(out)
+        .args(["--json", "--jobs", "2"])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr).to_string();
+    let v = serde_json::from_slice(&o.stdout).unwrap_or(Value::Null);
+    (o.status.success(), v, err)
+}
+
 fn sync_time(out: &Path, id: &str) -> f64 {
     let a: Value = serde_json::from_slice(
         &std::fs::read(out.join("runs").join(id).join("analysis.json")).unwrap(),
@@ -67,7 +82,8 @@ fn the_quickstart_campaign_runs_resumes_and_shards() {
     assert_eq!(csv.lines().count(), 5, "{csv}");
     // The report: one file, the campaign plot and each drop's three plots embedded.
     let html = std::fs::read_to_string(out.join("report.html")).unwrap();
-    assert_eq!(html.matches("data:image/png;base64,").count(), 1 + 4 * 3);
+    // 4 plots per drop: orbit, contact, displacement against speed, controller.
+    assert_eq!(html.matches("data:image/png;base64,").count(), 1 + 4 * 4);
     assert_eq!(html.matches("<tr><td class=\"l\">").count(), 4);
     assert!(
         !html.contains("src=\"http"),
@@ -174,5 +190,104 @@ fn bad_campaigns_are_refused_with_what_is_wrong() {
         assert!(err.contains(word), "{to}: {err}");
         assert!(!err.contains("panicked"));
     }
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// A released start (000_… section 7) begins where the campaign says: the first truth
+/// sample has the rotor at 50 % of the flywheel rig's 0.42 mm gap, moving at v0 in
+/// backward-whirl direction, at the drop speed; a swept elastomer set expands into one
+/// set per stiffness; FKM rings lower the first impacts' peak force against the
+/// reference without ring, and the softer ring lets the rotor in deeper (001_… 5.2–5.3).
+#[test]
+fn released_runs_start_as_told_and_sweeps_expand() {
+    let dir = std::env::temp_dir().join(format!("amb-campaign-rel-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let r = root().canonicalize().unwrap();
+    let spec = dir.join("released.toml");
+    std::fs::write(
+        &spec,
+        format!(
+            r#"[campaign]
+name = "released"
+rig = "{rig}"
+scenario = "{sc}"
+record_rate_hz = 2000.0
+pretrigger_s = 0.0
+[sequence]
+start = "released"
+initial_position_m = [0.21e-3, 0.0]
+initial_velocity_m_s = [0.0, -0.01]
+after_drop = "coast"
+end_after_drop_s = 0.25
+[grid]
+speed_rpm = [20000.0]
+[[sets]]
+name = "reference"
+[[sets]]
+name = "FKM"
+"rig"."backup_bearings.0.planetary.elastomer" = {{ material = "fkm", mean_diameter_m = 0.030, static_stiffness_n_m = 1e7 }}
+"rig"."backup_bearings.1.planetary.elastomer" = {{ material = "fkm", mean_diameter_m = 0.030, static_stiffness_n_m = 1e7 }}
+sweep = {{ label = "static ring stiffness (N/m)", keys = ["backup_bearings.0.planetary.elastomer.static_stiffness_n_m", "backup_bearings.1.planetary.elastomer.static_stiffness_n_m"], values = [1e7, 1e9] }}
+"#,
+            rig = r.join("configs/rigs/flywheel-rig.toml").display(),
+            sc = r.join("configs/scenarios/flywheel-rig.toml").display(),
+        ),
+    )
+    .unwrap();
+    let out = dir.join("out");
+    let (ok, s, err) = campaign_file(&spec, &out);
+    assert!(ok, "{err}\n{s}");
+    let runs = s["runs"].as_array().unwrap();
+    let ids: Vec<&str> = runs.iter().map(|r| r["id"].as_str().unwrap()).collect();
+    assert_eq!(
+        ids,
+        ["reference-20000rpm", "FKM-1e7-20000rpm", "FKM-1e9-20000rpm"]
+    );
+    assert_eq!(runs[1]["family"], "FKM");
+    assert_eq!(runs[2]["sweep_value"].as_f64(), Some(1e9));
+    let rig = std::fs::read_to_string(out.join("runs/FKM-1e9-20000rpm/rig.toml")).unwrap();
+    let doc: toml::Table = toml::from_str(&rig).unwrap();
+    assert_eq!(
+        doc["backup_bearings"][1]["planetary"]["elastomer"]["static_stiffness_n_m"].as_float(),
+        Some(1e9)
+    );
+    // The record starts with the release.
+    let rec = runs[0]["record"].as_str().unwrap();
+    let buf = std::fs::read(rec).unwrap();
+    let rep = rig_io::recorder::replay::read(&buf).unwrap();
+    let (t0, t1) = (&rep.truth[0], &rep.truth[1]);
+    assert!((t0.x_m[0] - 0.21e-3).abs() < 1e-7, "x0 {}", t0.x_m[0]);
+    assert!(t0.y_m[0].abs() < 1e-7, "y0 {}", t0.y_m[0]);
+    let vy = (t1.y_m[0] - t0.y_m[0]) / (t1.t_s - t0.t_s);
+    assert!((vy + 0.01).abs() < 0.002, "v0 {vy} m/s, released at -0.01");
+    let rpm = rep.samples[0].speed_rad_s * 30.0 / std::f64::consts::PI;
+    assert!((rpm - 20000.0).abs() < 20.0, "{rpm} rpm at the release");
+    assert_eq!(
+        rep.meta.get("trigger_cause").map(String::as_str),
+        Some("start")
+    );
+    let peak = |i: usize| runs[i]["peak_force_n"].as_f64().unwrap();
+    // 001_… section 5.2: FKM rings lower the maximum force against the reference set
+    // over the accepted stiffness range; the softer ring lets the rotor in deeper.
+    for i in [1, 2] {
+        assert!(
+            peak(i) < 0.8 * peak(0),
+            "{}: {} N vs reference {} N",
+            ids[i],
+            peak(i),
+            peak(0)
+        );
+    }
+    let disp = |i: usize| runs[i]["max_displacement_m"].as_f64().unwrap();
+    assert!(
+        disp(1) > disp(2),
+        "displacement 1e7 {} m vs 1e9 {} m",
+        disp(1),
+        disp(2)
+    );
+    let html = std::fs::read_to_string(out.join("report.html")).unwrap();
+    assert!(html.contains("Against static ring stiffness (N/m)"));
+    assert!(out.join("sweep.png").is_file());
     let _ = std::fs::remove_dir_all(&dir);
 }

@@ -93,10 +93,143 @@ fn campaign_plot(c: &Campaign, s: &CampaignSummary, path: &Path) -> Result<(), S
     )
 }
 
+/// Mean of the finite values.
+fn mean(v: impl Iterator<Item = f64>) -> Option<f64> {
+    let (n, sum) = v
+        .filter(|x| x.is_finite())
+        .fold((0usize, 0.0), |(n, s), x| (n + 1, s + x));
+    (n > 0).then(|| sum / n as f64)
+}
+
+/// The figures against a swept value (001_… Figs. 10–12: maximum displacement, maximum
+/// force and L10h related to the reference set, against the elastomer stiffness per
+/// material), at the highest drop speed of the swept runs; each point the mean over
+/// the runs with that value (starting velocities, seeds). The reference is the mean
+/// of the runs without a sweep at that speed, drawn as a level line.
+fn sweep_plot(s: &CampaignSummary, label: &str, path: &Path) -> Result<bool, String> {
+    let swept: Vec<&Outcome> = s
+        .runs
+        .iter()
+        .filter(|r| r.ok && r.family.is_some())
+        .collect();
+    let Some(rpm) = swept.iter().map(|r| r.speed_rpm).reduce(f64::max) else {
+        return Ok(false);
+    };
+    let at = |r: &&Outcome| (r.speed_rpm - rpm).abs() < 0.5;
+    let reference: Vec<&Outcome> = s
+        .runs
+        .iter()
+        .filter(|r| r.ok && r.family.is_none() && (r.speed_rpm - rpm).abs() < 0.5)
+        .collect();
+    let ref_l10h = mean(reference.iter().filter_map(|r| r.l10h_h));
+    let mut families: Vec<String> = swept.iter().filter_map(|r| r.family.clone()).collect();
+    families.dedup();
+    families.sort();
+    families.dedup();
+    type Getter = Box<dyn Fn(&Outcome) -> Option<f64>>;
+    let figures: Vec<(&str, &str, Getter)> = vec![
+        (
+            "maximum displacement",
+            "displacement (µm)",
+            Box::new(|r| r.max_displacement_m.map(|x| x * 1e6)),
+        ),
+        (
+            "maximum contact force",
+            "force (kN)",
+            Box::new(|r| r.peak_force_n.map(|x| x * 1e-3)),
+        ),
+        (
+            "L10h related to the reference set",
+            "L10h / L10h,ref",
+            Box::new(move |r| Some(r.l10h_h? / ref_l10h?)),
+        ),
+    ];
+    let mut data: Vec<Vec<(String, Vec<f64>, Vec<f64>)>> = Vec::new();
+    for (_, _, g) in &figures {
+        let mut per = Vec::new();
+        let mut xmin = f64::INFINITY;
+        let mut xmax = f64::NEG_INFINITY;
+        for fam in &families {
+            let mut vals: Vec<f64> = swept
+                .iter()
+                .filter(|r| at(r) && r.family.as_ref() == Some(fam))
+                .filter_map(|r| r.sweep_value)
+                .collect();
+            vals.sort_by(f64::total_cmp);
+            vals.dedup();
+            let (x, v): (Vec<f64>, Vec<f64>) = vals
+                .iter()
+                .map(|&val| {
+                    let m = mean(
+                        swept
+                            .iter()
+                            .filter(|r| {
+                                at(r)
+                                    && r.family.as_ref() == Some(fam)
+                                    && r.sweep_value == Some(val)
+                            })
+                            .filter_map(|r| g(r)),
+                    );
+                    (val.log10(), m.unwrap_or(f64::NAN))
+                })
+                .unzip();
+            xmin = x.iter().copied().fold(xmin, f64::min);
+            xmax = x.iter().copied().fold(xmax, f64::max);
+            per.push((fam.clone(), x, v));
+        }
+        if let Some(m) = mean(reference.iter().filter_map(|r| g(r))) {
+            if xmin.is_finite() {
+                per.push(("reference".into(), vec![xmin, xmax], vec![m, m]));
+            }
+        }
+        data.push(per);
+    }
+    let panels: Vec<Panel<'_>> = figures
+        .iter()
+        .zip(&data)
+        .map(|((title, y, _), per)| Panel {
+            title,
+            y_label: y,
+            series: per
+                .iter()
+                .map(|(name, x, v)| Series {
+                    label: name,
+                    t_s: x,
+                    v,
+                })
+                .collect(),
+        })
+        .collect();
+    x_panels(
+        path,
+        &format!("against the swept value at {rpm:.0} rpm"),
+        &format!("log10 {label}"),
+        &panels,
+        None,
+    )?;
+    Ok(true)
+}
+
 /// Write `out/report.html` (and `out/campaign.png`); returns the report's path.
 pub fn write(c: &Campaign, s: &CampaignSummary, out: &Path) -> Result<PathBuf, String> {
     let png = out.join("campaign.png");
     campaign_plot(c, s, &png)?;
+    let label = c
+        .file
+        .sets
+        .iter()
+        .find_map(|x| x.sweep_label.clone())
+        .unwrap_or_else(|| "swept value".into());
+    let sweep_png = out.join("sweep.png");
+    let sweep = if sweep_plot(s, &label, &sweep_png)? {
+        format!(
+            "<h2>Against {}</h2>\n{}\n",
+            esc(&label),
+            img(&sweep_png).unwrap_or_default()
+        )
+    } else {
+        String::new()
+    };
     let f = &c.file.campaign;
     let passed = s.runs.iter().filter(|r| r.pass == Some(true)).count();
     let mut h = String::new();
@@ -107,8 +240,8 @@ pub fn write(c: &Campaign, s: &CampaignSummary, out: &Path) -> Result<PathBuf, S
 td,th{{border:1px solid #bbb;padding:3px 8px;text-align:right}}th{{background:#eee}}\
 td.l{{text-align:left}}.fail{{color:#b00;font-weight:bold}}img{{max-width:100%}}</style></head><body>\n\
 <h1>Campaign {name}</h1>\n<p>{desc}</p>\n<p>{n} runs, {failed} failed to run, {passed} pass the severity limits; rig <code>{rig}</code>, \
-recorded at {rate} Hz.</p>\n<h2>Against drop speed</h2>\n{img}\n<h2>Runs</h2>\n<table>\n\
-<tr><th>run</th><th>set</th><th>speed (rpm)</th><th>F_max (N)</th><th>F/C0</th><th>D_val</th><th>utilisation</th><th>L10h (h)</th><th>verdict</th></tr>\n",
+recorded at {rate} Hz.</p>\n<h2>Against drop speed</h2>\n{img}\n{sweep}<h2>Runs</h2>\n<table>\n\
+<tr><th>run</th><th>set</th><th>speed (rpm)</th><th>F_max (N)</th><th>F/C0</th><th>D_val</th><th>max. displacement (µm)</th><th>utilisation</th><th>L10h (h)</th><th>verdict</th></tr>\n",
         name = esc(&f.name),
         desc = esc(&f.description),
         n = s.runs.len(),
@@ -116,6 +249,7 @@ recorded at {rate} Hz.</p>\n<h2>Against drop speed</h2>\n{img}\n<h2>Runs</h2>\n<
         rig = esc(&f.rig.display().to_string()),
         rate = f.record_rate_hz,
         img = img(&png).unwrap_or_default(),
+        sweep = sweep,
     );
     for r in &s.runs {
         let verdict = match (&r.error, r.pass) {
@@ -126,13 +260,14 @@ recorded at {rate} Hz.</p>\n<h2>Against drop speed</h2>\n{img}\n<h2>Runs</h2>\n<
         };
         let _ = writeln!(
             h,
-            "<tr><td class=\"l\"><a href=\"#{id}\">{id}</a></td><td class=\"l\">{set}</td><td>{rpm:.0}</td><td>{f}</td><td>{c0}</td><td>{d}</td><td>{u}</td><td>{l}</td><td class=\"l\">{verdict}</td></tr>",
+            "<tr><td class=\"l\"><a href=\"#{id}\">{id}</a></td><td class=\"l\">{set}</td><td>{rpm:.0}</td><td>{f}</td><td>{c0}</td><td>{d}</td><td>{x}</td><td>{u}</td><td>{l}</td><td class=\"l\">{verdict}</td></tr>",
             id = esc(&r.id),
             set = esc(&r.set),
             rpm = r.speed_rpm,
             f = num(r.peak_force_n, |x| format!("{x:.0}")),
             c0 = num(r.max_load_ratio_c0, |x| format!("{x:.3}")),
             d = num(r.max_d_val, |x| format!("{x:.1}")),
+            x = num(r.max_displacement_m, |x| format!("{:.1}", x * 1e6)),
             u = num(r.utilisation, |x| format!("{x:.3e}")),
             l = num(r.l10h_h, |x| format!("{x:.3e}")),
         );
@@ -141,7 +276,13 @@ recorded at {rate} Hz.</p>\n<h2>Against drop speed</h2>\n{img}\n<h2>Runs</h2>\n<
     for r in &s.runs {
         let _ = writeln!(h, "<h3 id=\"{id}\">{id}</h3>", id = esc(&r.id));
         let dir = out.join("runs").join(&r.id).join("plots");
-        for name in ["orbit.png", "contact.png", "controller.png"] {
+        for name in [
+            "orbit.png",
+            "contact.png",
+            "units.png",
+            "displacement-speed.png",
+            "controller.png",
+        ] {
             if let Some(i) = img(&dir.join(name)) {
                 h.push_str(&i);
                 h.push('\n');

@@ -199,6 +199,8 @@ pub struct ParamSet {
     /// Filled in by the expansion: the swept set's name and its value.
     #[serde(skip)]
     pub family: Option<(String, f64)>,
+    #[serde(skip)]
+    pub sweep_label: Option<String>,
 }
 
 /// A parameter swept over values: the same value at every key (dotted rig paths).
@@ -255,6 +257,7 @@ impl Campaign {
                 sequence: SequenceOverride::default(),
                 sweep: None,
                 family: None,
+                sweep_label: None,
             });
         }
         file.sets = expand_sweeps(std::mem::take(&mut file.sets))
@@ -506,6 +509,7 @@ fn expand_sweeps(sets: Vec<ParamSet>) -> Result<Vec<ParamSet>, String> {
             x.sweep = None;
             x.name = format!("{}-{}", s.name, value_name(*v));
             x.family = Some((s.name.clone(), *v));
+            x.sweep_label = Some(sw.label.clone());
             for key in &sw.keys {
                 x.rig.insert(key.clone(), toml::Value::Float(*v));
             }
