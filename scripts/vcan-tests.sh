@@ -10,7 +10,8 @@
 #      controller loop's no-allocation test and the tokio async receiver on SocketCAN;
 #   3. candump/canplayer interop both ways: `amb bus play` of a candump log captured by
 #      candump, and canplayer of the same log captured by `amb bus dump`;
-#   4. `amb bus bench` on vcan0 (lockstep cycles per second; a benchmark, not a test).
+#   4. `amb bus bench` on vcan0 (lockstep cycles per second; a benchmark, not a test);
+#   5. the quickstart campaign with `--bus vcan0`.
 # Results land in OUT (default target/vcan-out); tools/tests/vcan_guest.rs asserts on
 # them. On a host whose kernel has vcan, run the same tests natively instead:
 #   sudo modprobe vcan; sudo ip link add vcan0 type vcan; sudo ip link add vcan1 type vcan
@@ -84,5 +85,9 @@ sleep 0.5
 canplayer -I out/short.log vcan1=vcan0
 wait $D
 amb bus bench --bus vcan0 --cycles 30000 --json > out/bench-vcan.json
+# The quickstart campaign on vcan0 (plant and controller processes on SocketCAN).
+amb campaign configs/campaigns/quickstart.toml --out /tmp/camp-vcan --bus vcan0 --json > out/campaign-vcan.json 2> out/campaign-vcan.err
+echo "campaign rc=$?" >> out/campaign-vcan.err
+cp /tmp/camp-vcan/runs/nominal-3000rpm/plant.json out/campaign-vcan-plant.json
 echo guest done
 '

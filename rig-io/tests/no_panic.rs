@@ -74,7 +74,7 @@ fn random_message(r: &mut Rng) -> Message {
             cycle: r.next_u64() as u32,
             normal_force_n: random_f64(r),
             penetration_m: random_f64(r),
-            roller_speed_rad_s: [random_f64(r); 4],
+            roller_speed_rad_s: [random_f64(r); 6],
             ..TruthMsg::default()
         }),
         0 => Message::Sensor(SensorMsg {

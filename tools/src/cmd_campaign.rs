@@ -30,6 +30,11 @@ pub struct CampaignArgs {
     /// Wall-time limit of one run, s.
     #[arg(long, default_value_t = 1800.0)]
     pub run_timeout: f64,
+    /// The bus of every run: `shm` (default: a private shared-memory bus per run, any
+    /// Linux machine) or a SocketCAN interface (`vcan0`, `can0+can1`), one run at a
+    /// time. Overrides the campaign file's `bus`.
+    #[arg(long)]
+    pub bus: Option<String>,
     #[arg(long)]
     pub json: bool,
 }
@@ -82,9 +87,25 @@ pub fn cmd_campaign(a: &CampaignArgs) -> Result<(), String> {
     if a.run_timeout.is_nan() || a.run_timeout <= 0.0 {
         return Err("--run-timeout must be positive".into());
     }
+    let bus = a
+        .bus
+        .clone()
+        .or_else(|| c.file.campaign.bus.clone())
+        .unwrap_or_else(|| "shm".into());
+    let jobs = if bus == "shm" {
+        a.jobs
+    } else {
+        if a.jobs > 1 && !a.json {
+            eprintln!(
+                "--bus {bus}: one run at a time (runs sharing a CAN bus would hear each other)"
+            );
+        }
+        1
+    };
     let o = RunOptions {
         out: out.clone(),
-        jobs: a.jobs,
+        jobs,
+        bus,
         resume: a.resume,
         shard: a.shard.as_deref().map(shard).transpose()?,
         exe: std::env::current_exe().map_err(|e| format!("the amb binary: {e}"))?,

@@ -53,6 +53,20 @@ fn plant_and_controller_on_vcan() {
     assert_eq!(c["end"], "scenario ended");
     assert_eq!(p["bus"], "vcan0+vcan1");
 
+    // 5. The quickstart campaign on vcan0: every run recorded and analysed, the same
+    //    physics as on shared memory (tools/tests/campaign.rs).
+    let camp = json(&dir, "campaign-vcan.json");
+    let runs = camp["runs"].as_array().expect("campaign runs");
+    assert_eq!(runs.len(), 4, "{camp}");
+    for r in runs {
+        assert_eq!(r["ok"], true, "{r}");
+        let peak = r["peak_force_n"].as_f64().unwrap();
+        assert!(peak > 100.0 && peak < 30_500.0, "{r}");
+    }
+    let cp = json(&dir, "campaign-vcan-plant.json");
+    assert_eq!(cp["bus"], "vcan0");
+    assert_eq!(cp["missed_commands"], 0, "{cp}");
+
     // 2. The lockstep bus tests, run on vcan inside the guest.
     let t = read(&dir, "tests.txt");
     assert!(t.contains("test result: ok. 4 passed"), "{t}");

@@ -144,7 +144,9 @@ fn sweep_plot(s: &CampaignSummary, label: &str, path: &Path) -> Result<bool, Str
             Box::new(move |r| Some(r.l10h_h? / ref_l10h?)),
         ),
     ];
-    let mut data: Vec<Vec<(String, Vec<f64>, Vec<f64>)>> = Vec::new();
+    /// One line of a panel: name, x, y.
+    type Line = (String, Vec<f64>, Vec<f64>);
+    let mut data: Vec<Vec<Line>> = Vec::new();
     for (_, _, g) in &figures {
         let mut per = Vec::new();
         let mut xmin = f64::INFINITY;

@@ -56,6 +56,8 @@ pub struct RunOptions {
     pub exe: PathBuf,
     /// Wall-time limit of one run, s.
     pub run_timeout_s: f64,
+    /// `shm` (a private shared-memory bus per run) or the bus every run uses in turn.
+    pub bus: String,
 }
 
 fn wait_limited(
@@ -120,7 +122,11 @@ pub fn run_one(
         std::fs::write(&sc, generate::scenario_text(c, sc_base, run)?)
             .map_err(|e| e.to_string())?;
         let rec = dir.join("record");
-        let bus = format!("shm:camp{}-{}", std::process::id(), run.index);
+        let bus = if o.bus == "shm" {
+            format!("shm:camp{}-{}", std::process::id(), run.index)
+        } else {
+            o.bus.clone()
+        };
         let q = c.sequence_for(run.set);
         let f = &c.file.campaign;
         let mut ctrl = Command::new(&o.exe);

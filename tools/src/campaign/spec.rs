@@ -35,6 +35,10 @@ pub struct CampaignInfo {
     /// Scenario whose `[scenario]` (duration, log rate), `[initial]` and `[drive]` every
     /// run starts from (its steps are replaced by the sequence), relative to the file.
     pub scenario: PathBuf,
+    /// The runs' bus: `shm` (default) or a SocketCAN interface (`vcan0`); `--bus`
+    /// overrides it.
+    #[serde(default)]
+    pub bus: Option<String>,
     /// Recorder rate, Hz (003_…: 1750).
     #[serde(default = "default_record_rate")]
     pub record_rate_hz: f64,
