@@ -10,8 +10,9 @@ if [ "$(id -u)" -ne 0 ] && command -v sudo >/dev/null 2>&1; then SUDO="sudo"; fi
 
 # Debian packages: python3 and pip for the peer checks, a C compiler for zstd-sys,
 # fontconfig headers (with pkg-config) to build plotters' TrueType text and a
-# sans-serif font for the plot tests to draw with.
-APT_PACKAGES=(python3 python3-pip gcc libfontconfig1-dev fonts-dejavu-core tmux)
+# sans-serif font for the plot tests to draw with, tmux for the console test and chromium
+# for the report test (headless).
+APT_PACKAGES=(python3 python3-pip gcc libfontconfig1-dev fonts-dejavu-core tmux chromium)
 missing=()
 for p in "${APT_PACKAGES[@]}"; do
   dpkg -s "$p" >/dev/null 2>&1 || missing+=("$p")

@@ -291,6 +291,13 @@ recorded at {rate} Hz.</p>\n<h2>Against drop speed</h2>\n{img}\n{sweep}<h2>Runs<
             }
         }
     }
+    // After loading, the page notes how many of its images decoded (a browser check,
+    // tools/tests/report_browser.rs, reads it; nothing is fetched).
+    h.push_str(
+        "<script>addEventListener('load',()=>{const i=[...document.images];\
+document.body.dataset.images=i.length;\
+document.body.dataset.imagesDecoded=i.filter(x=>x.complete&&x.naturalWidth>0).length;});</script>\n",
+    );
     h.push_str("</body></html>\n");
     let p = out.join("report.html");
     std::fs::write(&p, h).map_err(|e| format!("{}: {e}", p.display()))?;
