@@ -117,6 +117,9 @@ enum Cmd {
     /// A virtual drop-test campaign: every run of the grid as plant and controller
     /// processes on a bus with the recorder on, analysed; summary CSV and JSON.
     Campaign(crate::cmd_campaign::CampaignArgs),
+    /// Run the paper campaigns and check each paper's published statements against
+    /// them: DIR/validation.md (docs/validation.md discusses it).
+    Validate(crate::cmd_validate::ValidateArgs),
     /// A drop record (`amb controller --record`): its trigger metadata and channels;
     /// `--recover` rewrites a record whose writer was killed.
     Replay {
@@ -239,6 +242,7 @@ pub fn main() -> ExitCode {
         ),
         Cmd::Bench { rigs, quick } => cmd_bench(&rigs, quick),
         Cmd::Campaign(a) => crate::cmd_campaign::cmd_campaign(&a),
+        Cmd::Validate(a) => crate::cmd_validate::cmd_validate(&a),
         Cmd::Replay {
             file,
             recover,

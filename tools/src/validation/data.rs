@@ -1,0 +1,154 @@
+//! A campaign's outputs as the checks read them: the summary, a run's analysis JSON and
+//! its record; and the small statistics the checks use.
+
+use crate::campaign::runner::{CampaignSummary, Outcome};
+use rig_io::recorder::replay::Replay;
+use serde_json::Value;
+use std::path::{Path, PathBuf};
+
+/// A finished campaign folder.
+pub struct CampaignOut {
+    pub dir: PathBuf,
+    pub summary: CampaignSummary,
+}
+
+impl CampaignOut {
+    pub fn load(dir: &Path) -> Result<CampaignOut, String> {
+        let p = dir.join("summary.json");
+        let b = std::fs::read(&p).map_err(|e| format!("{}: {e}", p.display()))?;
+        let summary: CampaignSummary =
+            serde_json::from_slice(&b).map_err(|e| format!("{}: {e}", p.display()))?;
+        Ok(CampaignOut {
+            dir: dir.to_path_buf(),
+            summary,
+        })
+    }
+
+    /// The finished runs.
+    pub fn ok(&self) -> impl Iterator<Item = &Outcome> {
+        self.summary.runs.iter().filter(|r| r.ok)
+    }
+
+    pub fn run(&self, id: &str) -> Result<&Outcome, String> {
+        self.ok()
+            .find(|r| r.id == id)
+            .ok_or_else(|| format!("run {id} missing or failed in {}", self.dir.display()))
+    }
+
+    pub fn analysis(&self, id: &str) -> Result<Value, String> {
+        let p = self.dir.join("runs").join(id).join("analysis.json");
+        let b = std::fs::read(&p).map_err(|e| format!("{}: {e}", p.display()))?;
+        serde_json::from_slice(&b).map_err(|e| format!("{}: {e}", p.display()))
+    }
+
+    /// The run's (first) drop record.
+    pub fn record(&self, id: &str) -> Result<Replay, String> {
+        let d = self.dir.join("runs").join(id).join("record");
+        let mut files: Vec<PathBuf> = std::fs::read_dir(&d)
+            .map_err(|e| format!("{}: {e}", d.display()))?
+            .flatten()
+            .map(|e| e.path())
+            .filter(|p| p.extension().is_some_and(|x| x == "mcap"))
+            .collect();
+        files.sort();
+        let p = files
+            .first()
+            .ok_or_else(|| format!("{}: no record", d.display()))?;
+        let b = std::fs::read(p).map_err(|e| format!("{}: {e}", p.display()))?;
+        rig_io::recorder::replay::read(&b).map_err(|e| format!("{}: {e}", p.display()))
+    }
+}
+
+pub fn mean(v: &[f64]) -> Option<f64> {
+    let f: Vec<f64> = v.iter().copied().filter(|x| x.is_finite()).collect();
+    (!f.is_empty()).then(|| f.iter().sum::<f64>() / f.len() as f64)
+}
+
+pub fn median(v: &[f64]) -> Option<f64> {
+    let mut f: Vec<f64> = v.iter().copied().filter(|x| x.is_finite()).collect();
+    if f.is_empty() {
+        return None;
+    }
+    f.sort_by(f64::total_cmp);
+    let n = f.len();
+    Some(if n % 2 == 1 {
+        f[n / 2]
+    } else {
+        0.5 * (f[n / 2 - 1] + f[n / 2])
+    })
+}
+
+fn ranks(v: &[f64]) -> Vec<f64> {
+    let mut idx: Vec<usize> = (0..v.len()).collect();
+    idx.sort_by(|&a, &b| v[a].total_cmp(&v[b]));
+    let mut r = vec![0.0; v.len()];
+    for (k, &i) in idx.iter().enumerate() {
+        r[i] = k as f64;
+    }
+    r
+}
+
+/// Spearman's rank correlation of x and y (no ties expected).
+pub fn spearman(x: &[f64], y: &[f64]) -> Option<f64> {
+    if x.len() != y.len() || x.len() < 3 {
+        return None;
+    }
+    let (rx, ry) = (ranks(x), ranks(y));
+    let mx = mean(&rx)?;
+    let my = mean(&ry)?;
+    let (mut sxy, mut sxx, mut syy) = (0.0, 0.0, 0.0);
+    for i in 0..x.len() {
+        sxy += (rx[i] - mx) * (ry[i] - my);
+        sxx += (rx[i] - mx).powi(2);
+        syy += (ry[i] - my).powi(2);
+    }
+    Some(sxy / (sxx * syy).sqrt())
+}
+
+/// Least-squares line y = a + b x: (a, b, R²).
+pub fn line_fit(x: &[f64], y: &[f64]) -> Option<(f64, f64, f64)> {
+    if x.len() != y.len() || x.len() < 3 {
+        return None;
+    }
+    let mx = mean(x)?;
+    let my = mean(y)?;
+    let (mut sxy, mut sxx, mut syy) = (0.0, 0.0, 0.0);
+    for i in 0..x.len() {
+        sxy += (x[i] - mx) * (y[i] - my);
+        sxx += (x[i] - mx).powi(2);
+        syy += (y[i] - my).powi(2);
+    }
+    let b = sxy / sxx;
+    let r2 = if syy > 0.0 {
+        sxy * sxy / (sxx * syy)
+    } else {
+        1.0
+    };
+    Some((my - b * mx, b, r2))
+}
+
+/// The rotor speed of a record at time `t` after the trigger, rad/s.
+pub fn speed_at(rep: &Replay, t: f64) -> Option<f64> {
+    let t0 = crate::replay_severity::trigger_time_s(rep);
+    let i = rep.samples.partition_point(|s| s.time_s < t0 + t);
+    rep.samples.get(i).map(|s| s.speed_rad_s)
+}
+
+pub const RPM: f64 = std::f64::consts::PI / 30.0;
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn statistics() {
+        assert_eq!(
+            spearman(&[1.0, 2.0, 3.0, 4.0], &[10.0, 20.0, 15.0, 40.0]),
+            Some(0.8)
+        );
+        let (a, b, r2) = line_fit(&[0.0, 1.0, 2.0], &[1.0, 3.0, 5.0]).unwrap();
+        assert!((a - 1.0).abs() < 1e-12 && (b - 2.0).abs() < 1e-12 && (r2 - 1.0).abs() < 1e-12);
+        assert_eq!(median(&[3.0, 1.0, 2.0]), Some(2.0));
+        assert_eq!(median(&[4.0, 1.0, 2.0, 3.0]), Some(2.5));
+    }
+}
