@@ -10,17 +10,43 @@ use std::path::{Path, PathBuf};
 pub struct CampaignOut {
     pub dir: PathBuf,
     pub summary: CampaignSummary,
+    /// No summary yet: only the runs finished so far.
+    pub partial: bool,
 }
 
 impl CampaignOut {
+    /// The summary, or for a campaign still running (or interrupted) the runs that
+    /// have finished (`runs/*/outcome.json`); `partial` tells which.
     pub fn load(dir: &Path) -> Result<CampaignOut, String> {
         let p = dir.join("summary.json");
-        let b = std::fs::read(&p).map_err(|e| format!("{}: {e}", p.display()))?;
-        let summary: CampaignSummary =
-            serde_json::from_slice(&b).map_err(|e| format!("{}: {e}", p.display()))?;
+        let summary: CampaignSummary = match std::fs::read(&p) {
+            Ok(b) => serde_json::from_slice(&b).map_err(|e| format!("{}: {e}", p.display()))?,
+            Err(e) => {
+                let runs_dir = dir.join("runs");
+                let mut runs: Vec<Outcome> = std::fs::read_dir(&runs_dir)
+                    .map_err(|_| format!("{}: {e}", p.display()))?
+                    .flatten()
+                    .filter_map(|d| std::fs::read(d.path().join("outcome.json")).ok())
+                    .filter_map(|b| serde_json::from_slice(&b).ok())
+                    .collect();
+                if runs.is_empty() {
+                    return Err(format!("{}: {e}, and no finished run", p.display()));
+                }
+                runs.sort_by_key(|r| r.index);
+                CampaignSummary {
+                    campaign: String::new(),
+                    failed: runs.iter().filter(|r| !r.ok).count(),
+                    runs,
+                    resumed: 0,
+                    wall_s: 0.0,
+                }
+            }
+        };
+        let partial = !p.is_file();
         Ok(CampaignOut {
             dir: dir.to_path_buf(),
             summary,
+            partial,
         })
     }
 

@@ -152,5 +152,12 @@ pub fn checks(dir: &Path) -> Vec<Check> {
             verdict: Verdict::of(h / rl > 1.0),
         });
     }
+    if c.partial {
+        let n = c.summary.runs.len();
+        for x in &mut v {
+            x.ours
+                .push_str(&format!(" — partial campaign: {n} runs finished so far"));
+        }
+    }
     v
 }
