@@ -30,6 +30,29 @@ fn num(v: Option<f64>, f: impl Fn(f64) -> String) -> String {
     v.map(f).unwrap_or_else(|| "–".into())
 }
 
+/// One line of a figure: name, x, y.
+type Line = (String, Vec<f64>, Vec<f64>);
+
+/// Stacked panels, one per (title, y label), each with its lines.
+fn figure_panels<'a>(heads: &[(&'a str, &'a str)], data: &'a [Vec<Line>]) -> Vec<Panel<'a>> {
+    heads
+        .iter()
+        .zip(data)
+        .map(|((title, y), lines)| Panel {
+            title,
+            y_label: y,
+            series: lines
+                .iter()
+                .map(|(name, x, v)| Series {
+                    label: name,
+                    t_s: x,
+                    v,
+                })
+                .collect(),
+        })
+        .collect()
+}
+
 /// The figures against drop speed, one line per parameter set.
 fn campaign_plot(c: &Campaign, s: &CampaignSummary, path: &Path) -> Result<(), String> {
     let sets: Vec<&str> = c.file.sets.iter().map(|x| x.name.as_str()).collect();
@@ -63,27 +86,19 @@ fn campaign_plot(c: &Campaign, s: &CampaignSummary, path: &Path) -> Result<(), S
             Box::new(|r| r.l10h_h),
         ),
     ];
-    let data: Vec<Vec<(Vec<f64>, Vec<f64>)>> = figures
+    let data: Vec<Vec<Line>> = figures
         .iter()
-        .map(|(_, _, g)| sets.iter().map(|set| col(set, g.as_ref())).collect())
-        .collect();
-    let panels: Vec<Panel<'_>> = figures
-        .iter()
-        .zip(&data)
-        .map(|((title, y, _), per_set)| Panel {
-            title,
-            y_label: y,
-            series: per_set
-                .iter()
-                .zip(&sets)
-                .map(|((x, v), name)| Series {
-                    label: name,
-                    t_s: x,
-                    v,
+        .map(|(_, _, g)| {
+            sets.iter()
+                .map(|set| {
+                    let (x, v) = col(set, g.as_ref());
+                    (set.to_string(), x, v)
                 })
-                .collect(),
+                .collect()
         })
         .collect();
+    let heads: Vec<(&str, &str)> = figures.iter().map(|(t, y, _)| (*t, *y)).collect();
+    let panels = figure_panels(&heads, &data);
     x_panels(
         path,
         &format!("campaign {}", c.file.campaign.name),
@@ -144,8 +159,6 @@ fn sweep_plot(s: &CampaignSummary, label: &str, path: &Path) -> Result<bool, Str
             Box::new(move |r| Some(r.l10h_h? / ref_l10h?)),
         ),
     ];
-    /// One line of a panel: name, x, y.
-    type Line = (String, Vec<f64>, Vec<f64>);
     let mut data: Vec<Vec<Line>> = Vec::new();
     for (_, _, g) in &figures {
         let mut per = Vec::new();
@@ -186,22 +199,8 @@ fn sweep_plot(s: &CampaignSummary, label: &str, path: &Path) -> Result<bool, Str
         }
         data.push(per);
     }
-    let panels: Vec<Panel<'_>> = figures
-        .iter()
-        .zip(&data)
-        .map(|((title, y, _), per)| Panel {
-            title,
-            y_label: y,
-            series: per
-                .iter()
-                .map(|(name, x, v)| Series {
-                    label: name,
-                    t_s: x,
-                    v,
-                })
-                .collect(),
-        })
-        .collect();
+    let heads: Vec<(&str, &str)> = figures.iter().map(|(t, y, _)| (*t, *y)).collect();
+    let panels = figure_panels(&heads, &data);
     x_panels(
         path,
         &format!("against the swept value at {rpm:.0} rpm"),
