@@ -22,7 +22,7 @@ fn exe() -> PathBuf {
 /// expander: 0.09 mm radial backup clearance (003_… Table 1).
 const CLEARANCE_MM: f64 = 0.09;
 
-/// One rig at a time: the machine has two cores and a real-time plant.
+/// One rig at a time: the machine has two cores.
 static ONE_AT_A_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
 
 fn serial() -> std::sync::MutexGuard<'static, ()> {
@@ -224,12 +224,11 @@ fn the_console_levitates_the_rotor_through_tmux_and_shows_the_refusal_and_the_or
             &b,
             "--scenario",
             rest,
-            "--clock",
-            "realtime",
-            "--amp-timeout",
-            "0.02",
+            // Lockstep: the plant waits for each command, so a loaded machine (CI runs
+            // tests side by side) slows the rig down instead of dropping it on a late
+            // command. The console sees the same frames either way.
             "--duration",
-            "300",
+            "3000",
             "--json",
         ],
     );
