@@ -1,4 +1,5 @@
-//! `amb campaign SPEC --out DIR [--jobs N] [--resume] [--shard I/N]`.
+//! `amb campaign SPEC --out DIR [--jobs N] [--resume] [--shard I/N|auto]`, and its
+//! subcommands `merge`, `submit`, `status` (the cluster ones in [`crate::cmd_cluster`]).
 
 use crate::campaign::runner::{self, RunLink, RunOptions};
 use crate::campaign::spec::Campaign;
@@ -29,8 +30,16 @@ pub struct CampaignArgs {
     #[arg(long)]
     pub overwrite: bool,
     /// Only every N-th run from the I-th on (1-based), for a cluster's job array.
-    #[arg(long, value_name = "I/N")]
+    /// `auto`: I and N from Slurm (SLURM_ARRAY_TASK_ID, _MIN, _COUNT); `auto/N`: I from
+    /// SLURM_ARRAY_TASK_ID (an array 1-N) or a Kubernetes Indexed Job's
+    /// JOB_COMPLETION_INDEX + 1.
+    #[arg(long, value_name = "I/N|auto|auto/N")]
     pub shard: Option<String>,
+    /// A run that fails is recorded in the summary (for the merge to report) and does
+    /// not make the exit code non-zero: for job array tasks, whose merge runs only after
+    /// every task succeeded.
+    #[arg(long)]
+    pub failed_runs_ok: bool,
     /// Check everything a run would check (the --out folder, every run's rig and
     /// scenario, the first run of each set built with its materials, controller and
     /// wiring, the disk) and list this invocation's runs (the shard's), without running.
@@ -68,39 +77,27 @@ pub enum CampaignCmd {
         /// Replace the summary in a folder that already holds one.
         #[arg(long)]
         overwrite: bool,
+        /// Print the merge's report (summary, missing and duplicate runs) as JSON.
+        #[arg(long)]
+        json: bool,
     },
-}
-
-fn shard(s: &str) -> Result<(usize, usize), String> {
-    let err = || format!("--shard `{s}`: I/N with 1 ≤ I ≤ N");
-    let (i, n) = s.split_once('/').ok_or_else(err)?;
-    let (i, n): (usize, usize) = (
-        i.trim().parse().map_err(|_| err())?,
-        n.trim().parse().map_err(|_| err())?,
-    );
-    if i == 0 || n == 0 || i > n {
-        return Err(err());
-    }
-    Ok((i, n))
+    /// Run the campaign on a cluster: a job array of shards and a merge job.
+    Submit(crate::cmd_cluster::SubmitArgs),
+    /// Where a submitted campaign stands: per shard and per run.
+    Status(crate::cmd_cluster::StatusArgs),
 }
 
 pub fn cmd_campaign(a: &CampaignArgs) -> Result<(), CommandError> {
-    if let Some(CampaignCmd::Merge {
-        dirs,
-        out,
-        overwrite,
-    }) = &a.cmd
-    {
-        let s = runner::merge(dirs, out, *overwrite)?;
-        println!(
-            "campaign {}: {} runs from {} shards ({} failed); {}",
-            s.campaign,
-            s.runs.len(),
-            dirs.len(),
-            s.failed,
-            out.join("summary.csv").display()
-        );
-        return Ok(());
+    match &a.cmd {
+        Some(CampaignCmd::Merge {
+            dirs,
+            out,
+            overwrite,
+            json,
+        }) => return crate::cmd_cluster::cmd_merge(dirs, out, *overwrite, *json),
+        Some(CampaignCmd::Submit(s)) => return crate::cmd_cluster::cmd_submit(s),
+        Some(CampaignCmd::Status(s)) => return crate::cmd_cluster::cmd_status(s),
+        None => {}
     }
     let (Some(spec), Some(out)) = (&a.spec, &a.out) else {
         return Err("amb campaign SPEC --out DIR (or amb campaign merge DIR… --out DIR)".into());
@@ -136,7 +133,13 @@ pub fn cmd_campaign(a: &CampaignArgs) -> Result<(), CommandError> {
         record_compression,
         resume: a.resume,
         overwrite: a.overwrite,
-        shard: a.shard.as_deref().map(shard).transpose()?,
+        shard: a
+            .shard
+            .as_deref()
+            .map(crate::campaign::shard::from_arg)
+            .transpose()
+            .map_err(|e| CommandError::Input(e.to_string()))?,
+        failed_runs_ok: a.failed_runs_ok,
         exe: std::env::current_exe().map_err(|e| format!("the amb binary: {e}"))?,
         run_timeout_s: a.run_timeout,
     };
@@ -220,7 +223,7 @@ pub fn cmd_campaign(a: &CampaignArgs) -> Result<(), CommandError> {
             s.runs.iter().filter(|r| r.ok).count(),
         )));
     }
-    if s.failed > 0 {
+    if s.failed > 0 && !a.failed_runs_ok {
         return Err(CommandError::Failed(format!(
             "{} of {} runs failed (see summary.csv)",
             s.failed,
@@ -258,7 +261,7 @@ fn dry_run(c: &Campaign, o: &RunOptions) -> Result<(), CommandError> {
         "{} of {total} runs{}; checked: the rig and scenario of every run, each set's first run built; about {} on disk",
         p.runs.len(),
         o.shard
-            .map_or(String::new(), |(i, n)| format!(" in shard {i}/{n}")),
+            .map_or(String::new(), |s| format!(" in shard {}/{}", s.index, s.count)),
         crate::output::human_bytes(p.bytes_estimate)
     );
     Ok(())

@@ -46,6 +46,7 @@ pub fn cmd_validate(a: &ValidateArgs) -> Result<(), String> {
                 resume: true,
                 overwrite: false,
                 shard: None,
+                failed_runs_ok: false,
                 exe: std::env::current_exe().map_err(|e| format!("the amb binary: {e}"))?,
                 run_timeout_s: 3600.0,
                 link: runner::RunLink::InProcess,

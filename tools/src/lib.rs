@@ -16,6 +16,7 @@ pub mod cmd_analyze;
 pub mod cmd_bench;
 pub mod cmd_bus;
 pub mod cmd_campaign;
+pub mod cmd_cluster;
 pub mod cmd_modes;
 pub mod cmd_replay;
 pub mod cmd_sim;

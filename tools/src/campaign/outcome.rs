@@ -101,7 +101,7 @@ pub struct Outcome {
 }
 
 /// What a campaign invocation did.
-#[derive(Debug, Clone, Serialize, Deserialize)]
+#[derive(Debug, Clone, Default, Serialize, Deserialize)]
 pub struct CampaignSummary {
     pub campaign: String,
     pub runs: Vec<Outcome>,
@@ -127,4 +127,17 @@ pub struct CampaignSummary {
     /// The sets against the reference set, per metric.
     #[serde(default)]
     pub ranking: Option<Ranking>,
+    /// The shard this invocation ran (`None`: the whole campaign, or a merge).
+    #[serde(default)]
+    pub shard: Option<super::shard::Shard>,
+    /// Runs of the whole campaign (all shards); 0 in summaries written before it was
+    /// recorded.
+    #[serde(default)]
+    pub campaign_runs: usize,
+    /// [`super::provenance::campaign_sha256`] of the campaign file and what it names.
+    #[serde(default)]
+    pub campaign_sha256: Option<String>,
+    /// [`super::provenance::software`]: the version and digest of the `amb` binary.
+    #[serde(default)]
+    pub software: Option<String>,
 }

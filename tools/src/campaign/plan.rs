@@ -63,7 +63,7 @@ pub struct Plan {
 }
 
 /// Generate and check every run of `c` in `shard` (I, N).
-pub fn plan(c: &Campaign, shard: Option<(usize, usize)>) -> Result<Plan, PlanError> {
+pub fn plan(c: &Campaign, shard: Option<super::shard::Shard>) -> Result<Plan, PlanError> {
     let read = |p: &Path, key: &'static str| {
         std::fs::read_to_string(p).map_err(|source| PlanError::Read {
             campaign: c.path.clone(),
@@ -75,8 +75,8 @@ pub fn plan(c: &Campaign, shard: Option<(usize, usize)>) -> Result<Plan, PlanErr
     let rig_base = read(&c.rig_path, "rig")?;
     let sc_base = read(&c.scenario_path, "scenario")?;
     let mut runs = c.expand();
-    if let Some((i, n)) = shard {
-        runs.retain(|r| r.index % n == i - 1);
+    if let Some(sh) = shard {
+        runs.retain(|r| sh.contains(r.index));
     }
     let mut inputs = Vec::with_capacity(runs.len());
     let mut checked = vec![false; c.file.sets.len()];

@@ -32,8 +32,11 @@ pub struct RunOptions {
     pub resume: bool,
     /// Start afresh in a folder that holds a campaign (its files removed first).
     pub overwrite: bool,
-    /// (I, N), 1-based.
-    pub shard: Option<(usize, usize)>,
+    /// This invocation's shard (`None`: every run).
+    pub shard: Option<super::shard::Shard>,
+    /// A failed run is recorded in the summary but does not make the invocation fail
+    /// (a job array's task: its merge reports the failed runs).
+    pub failed_runs_ok: bool,
     /// The `amb` binary to start the processes with.
     pub exe: PathBuf,
     /// Wall-time limit of one run, s.
@@ -466,7 +469,7 @@ fn finished(o: &RunOptions, run: &RunPlan, inputs: &str) -> Option<Outcome> {
 }
 
 /// Where the campaign's rig finds the material files it names (`<rig dir>/../materials`).
-fn materials_dir(c: &Campaign) -> PathBuf {
+pub(super) fn materials_dir(c: &Campaign) -> PathBuf {
     c.rig_path
         .parent()
         .unwrap_or(Path::new("."))
@@ -574,78 +577,15 @@ pub fn run_all(
         record_bytes,
         points: Vec::new(),
         ranking: None,
+        shard: o.shard,
+        campaign_runs: c.run_count(),
+        campaign_sha256: Some(super::provenance::campaign_sha256(c).map_err(|e| e.to_string())?),
+        software: Some(super::provenance::software().to_string()),
     };
     let s = with_points(s, c.variation_seed);
     write_summary(&o.out, &s)?;
     #[cfg(feature = "plots")]
     super::report::write(c, &s, &o.out)?;
-    Ok(s)
-}
-
-/// Merge the summaries of shard folders (`--shard I/N`) into one in `out`: every run
-/// once, in campaign order; shards of different campaigns, or the same run with
-/// different outcomes, are refused.
-/// `overwrite`: replace a folder that already holds a (merged) campaign.
-pub fn merge(dirs: &[PathBuf], out: &Path, overwrite: bool) -> Result<CampaignSummary, String> {
-    let mut name: Option<String> = None;
-    let mut runs: std::collections::BTreeMap<usize, Outcome> = Default::default();
-    let mut wall = 0.0;
-    let mut seed = None;
-    for d in dirs {
-        let p = d.join("summary.json");
-        let b = std::fs::read(&p).map_err(|source| InputsError {
-            path: p.clone(),
-            source,
-        })?;
-        let s: CampaignSummary =
-            serde_json::from_slice(&b).map_err(|e| format!("{}: {e}", p.display()))?;
-        match &name {
-            Some(n) if *n != s.campaign => {
-                return Err(format!(
-                    "{}: campaign `{}`, the others are `{n}`",
-                    p.display(),
-                    s.campaign
-                ))
-            }
-            _ => name = Some(s.campaign.clone()),
-        }
-        wall += s.wall_s;
-        seed = seed.or(s.ranking.as_ref().map(|r| r.seed));
-        for r in s.runs {
-            if let Some(old) = runs.get(&r.index) {
-                if old.id != r.id || old.ok != r.ok || old.peak_force_n != r.peak_force_n {
-                    return Err(format!(
-                        "{}: run {} ({}) differs from the same run in another shard",
-                        p.display(),
-                        r.index,
-                        r.id
-                    ));
-                }
-            }
-            runs.insert(r.index, r);
-        }
-    }
-    let runs: Vec<Outcome> = runs.into_values().collect();
-    let s = CampaignSummary {
-        campaign: name.unwrap_or_default(),
-        failed: runs.iter().filter(|r| !r.ok).count(),
-        physics_s: runs.iter().filter_map(|r| r.physics_s).sum(),
-        record_bytes: runs.iter().filter_map(|r| r.record_bytes).sum(),
-        runs,
-        resumed: 0,
-        wall_s: wall,
-        jobs: 0,
-        link: String::new(),
-        points: Vec::new(),
-        ranking: None,
-    };
-    let s = with_points(s, seed.unwrap_or(0));
-    let from = dirs
-        .first()
-        .map_or(PathBuf::new(), |d| d.join("summary.json"));
-    super::out_dir::claim(out, &s.campaign, &from, false, overwrite, false)
-        .map_err(|e| e.to_string())?;
-    write_summary(out, &s)?;
     Ok(s)
 }
 

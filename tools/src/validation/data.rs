@@ -45,6 +45,7 @@ impl CampaignOut {
                     record_bytes: 0,
                     points: Vec::new(),
                     ranking: None,
+                    ..CampaignSummary::default()
                 }
             }
         };
