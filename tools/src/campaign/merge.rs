@@ -102,6 +102,8 @@ pub struct Duplicate {
 #[derive(Debug, Clone, serde::Serialize)]
 pub struct MergeReport {
     pub summary: CampaignSummary,
+    /// The shards' count N (`None`: summaries that do not record it).
+    pub shard_count: Option<usize>,
     /// Shards (I of N) no folder was given for.
     pub missing_shards: Vec<usize>,
     /// Campaign indices of runs no shard has (when the campaign's run count is known).
@@ -127,15 +129,14 @@ impl MergeReport {
             ));
         }
         if !self.missing_runs.is_empty() {
-            let n = self.summary.campaign_runs.max(1);
+            let shard = |k: usize| {
+                self.shard_count
+                    .map_or(String::new(), |n| format!(" ({}/{n})", k % n + 1))
+            };
             v.push(format!(
                 "{} run(s) missing (campaign index, shard): {}",
                 self.missing_runs.len(),
-                join(
-                    self.missing_runs
-                        .iter()
-                        .map(|k| format!("{k} ({}/{n})", k % n + 1))
-                )
+                join(self.missing_runs.iter().map(|&k| format!("{k}{}", shard(k))))
             ));
         }
         for r in self.summary.runs.iter().filter(|r| !r.ok) {
@@ -294,6 +295,7 @@ pub fn merge(dirs: &[PathBuf], out: &Path, overwrite: bool) -> Result<MergeRepor
     super::runner::write_summary(out, &s).map_err(MergeError::Write)?;
     Ok(MergeReport {
         summary: s,
+        shard_count: f.shard.map(|sh| sh.count),
         missing_shards,
         missing_runs,
         duplicates: duplicates.into_values().collect(),
