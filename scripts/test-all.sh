@@ -11,8 +11,10 @@ if [ "$(id -u)" -ne 0 ] && command -v sudo >/dev/null 2>&1; then SUDO="sudo"; fi
 # Debian packages: python3 and pip for the peer checks, a C compiler for zstd-sys,
 # fontconfig headers (with pkg-config) to build plotters' TrueType text and a
 # sans-serif font for the plot tests to draw with, tmux for the console test and chromium
-# for the report test (headless).
-APT_PACKAGES=(python3 python3-pip gcc libfontconfig1-dev fonts-dejavu-core tmux chromium)
+# for the report test (headless), and Slurm (controller, node daemon, clients, munge
+# authentication) for the single-node cluster the Slurm tests start (tools/tests/support/slurm.rs).
+APT_PACKAGES=(python3 python3-pip gcc libfontconfig1-dev fonts-dejavu-core tmux chromium
+  slurmctld slurmd slurm-client munge)
 missing=()
 for p in "${APT_PACKAGES[@]}"; do
   dpkg -s "$p" >/dev/null 2>&1 || missing+=("$p")
@@ -75,6 +77,9 @@ echo "== vcan in a QEMU guest (the host kernel has no CAN): scripts/vcan-tests.s
 VCAN_OUT="$PWD/target/vcan-out"
 ./scripts/vcan-tests.sh "$VCAN_OUT"
 echo "== cargo test (release: the physics tests integrate real drops)"
+# The Slurm tests start a real cluster, which needs root (slurmd, SlurmUser=root): as
+# root a missing Slurm fails them instead of skipping them.
+if [ "$(id -u)" -eq 0 ]; then export AMB_SLURM_REQUIRED=1; fi
 AMB_VCAN_OUT="$VCAN_OUT" cargo test --workspace --release
 echo "== fuzz the frame decoder and the candump reader (${AMB_FUZZ_SECONDS:-60} s per target)"
 ./scripts/fuzz.sh "${AMB_FUZZ_SECONDS:-60}"

@@ -4,6 +4,9 @@
 //! reading a process's `--json` output. Each test file uses part of it.
 #![allow(dead_code)]
 
+/// A real single-node Slurm cluster (issue 16, `amb campaign` on Slurm).
+pub mod slurm;
+
 use serde_json::Value;
 use std::collections::BTreeSet;
 use std::path::{Path, PathBuf};
