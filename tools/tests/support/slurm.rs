@@ -253,6 +253,9 @@ impl Cluster {
         let real_memory_mb = (mem_kb / 1024) * 9 / 10;
         let d = self.dir.display();
         let h = &self.host;
+        // No cgroups (proctrack/linuxproc,
+        // task/none), no accounting (squeue/scontrol see finished jobs for MinJobAge s),
+        // MailProg=/bin/true (Debian's /usr/bin/mail is absent: an error at each start).
         let mut s = String::new();
         let _ = write!(
             s,
@@ -264,6 +267,7 @@ impl Cluster {
              AuthType=auth/munge\n\
              CredType=cred/munge\n\
              MpiDefault=none\n\
+             MailProg=/bin/true\n\
              ProctrackType=proctrack/linuxproc\n\
              TaskPlugin=task/none\n\
              SelectType=select/cons_tres\n\
