@@ -224,6 +224,11 @@ pub fn cmd_merge(
             out.join("summary.csv").display()
         );
     }
+    match (&r.report, &r.no_report) {
+        (Some(p), _) if !json => println!("report: {}", p.display()),
+        (None, Some(why)) => eprintln!("note: no merged report: {why}"),
+        _ => {}
+    }
     for d in &r.duplicates {
         eprintln!(
             "note: run {} ({}) is in {} shards, identical; kept once: {}",

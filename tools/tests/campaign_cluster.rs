@@ -205,8 +205,17 @@ fn shards_from_scheduler_variables_merge_to_the_local_run_and_bad_merges_are_ref
     assert_eq!(o.status.code(), Some(1), "{}", text(&o));
     let t = text(&o);
     assert!(t.contains("shards not given: 3"), "{t}");
-    assert!(t.contains("1 run(s) missing (campaign index, shard): 2 (3/3)"), "{t}");
-    assert_eq!(summary(&d.join("partial"))["runs"].as_array().unwrap().len(), 3);
+    assert!(
+        t.contains("1 run(s) missing (campaign index, shard): 2 (3/3)"),
+        "{t}"
+    );
+    assert_eq!(
+        summary(&d.join("partial"))["runs"]
+            .as_array()
+            .unwrap()
+            .len(),
+        3
+    );
 
     // A shard given twice: its runs are kept once, and the merge says so.
     let twice = [shards.clone(), vec![shards[0].clone()]].concat();
@@ -233,7 +242,10 @@ fn shards_from_scheduler_variables_merge_to_the_local_run_and_bad_merges_are_ref
         let o = merge(&[shards[0].clone(), shards[1].clone(), t], &out);
         assert_eq!(o.status.code(), Some(2), "{}", text(&o));
         assert!(text(&o).contains(what), "{key}: {}", text(&o));
-        assert!(!out.join("summary.json").exists(), "a refused merge writes nothing");
+        assert!(
+            !out.join("summary.json").exists(),
+            "a refused merge writes nothing"
+        );
     }
     let _ = std::fs::remove_dir_all(&d);
 }
@@ -320,13 +332,28 @@ fn a_campaign_on_slurm_equals_the_local_run_and_retry_completes_a_failed_run() {
     // The scripts: absolute paths, the shard from the array, a merge after it.
     let array = std::fs::read_to_string(sub.join("slurm/array.sbatch")).unwrap();
     assert!(array.contains("#SBATCH --array=1-3"), "{array}");
-    assert!(array.contains(&format!("#SBATCH --partition={}", cl.partition)), "{array}");
+    assert!(
+        array.contains(&format!("#SBATCH --partition={}", cl.partition)),
+        "{array}"
+    );
     assert!(array.contains("#SBATCH --time=00:20:00"), "{array}");
-    assert!(array.contains("--shard auto/3 --resume --failed-runs-ok"), "{array}");
-    assert!(array.contains(&format!("'{}'", env!("CARGO_BIN_EXE_amb"))) || array.contains("/amb'"), "{array}");
-    assert!(array.contains(&format!("'{}'", spec("quickstart.toml").display())), "{array}");
+    assert!(
+        array.contains("--shard auto/3 --resume --failed-runs-ok"),
+        "{array}"
+    );
+    assert!(
+        array.contains(&format!("'{}'", env!("CARGO_BIN_EXE_amb"))) || array.contains("/amb'"),
+        "{array}"
+    );
+    assert!(
+        array.contains(&format!("'{}'", spec("quickstart.toml").display())),
+        "{array}"
+    );
     let merge_script = std::fs::read_to_string(sub.join("slurm/merge.sbatch")).unwrap();
-    assert!(merge_script.contains("--kill-on-invalid-dep=yes"), "{merge_script}");
+    assert!(
+        merge_script.contains("--kill-on-invalid-dep=yes"),
+        "{merge_script}"
+    );
     for i in 1..=3 {
         let s = summary(&sub.join(format!("shards/{i}")));
         assert_eq!(s["shard"]["index"], i);
@@ -355,7 +382,11 @@ fn a_campaign_on_slurm_equals_the_local_run_and_retry_completes_a_failed_run() {
     let j = jobs_of(&fail);
     for k in ["array_job", "merge_job"] {
         let id = j["attempts"][0][k].as_str().unwrap();
-        let r = cl.command("scontrol").args(["release", id]).output().unwrap();
+        let r = cl
+            .command("scontrol")
+            .args(["release", id])
+            .output()
+            .unwrap();
         assert!(r.status.success(), "{}", text(&r));
     }
     let o = amb(&cl.env())
@@ -366,14 +397,24 @@ fn a_campaign_on_slurm_equals_the_local_run_and_retry_completes_a_failed_run() {
         .unwrap();
     assert_eq!(o.status.code(), Some(1), "{}", text(&o));
     let t = text(&o);
-    assert!(t.contains(&format!("{failing_id} (shard 2): failed")), "{t}");
+    assert!(
+        t.contains(&format!("{failing_id} (shard 2): failed")),
+        "{t}"
+    );
     assert!(t.contains("--retry-failed"), "{t}");
     let st = status_json(&cl, &fail);
     for (id, state) in run_states(&st) {
-        assert_eq!(state, if id == failing_id { "failed" } else { "done" }, "{id}: {st}");
+        assert_eq!(
+            state,
+            if id == failing_id { "failed" } else { "done" },
+            "{id}: {st}"
+        );
     }
     let why = st["runs"][1]["reason"].as_str().unwrap();
-    assert!(why.contains("File exists") && why.contains(&failing_id), "{why}");
+    assert!(
+        why.contains("File exists") && why.contains(&failing_id),
+        "{why}"
+    );
     // The tasks succeeded (the failure is the merge's to report); the merge reported it.
     assert_eq!(st["shards"][1]["task"]["state"], "COMPLETED", "{st}");
     assert_eq!(st["merge"]["state"], "FAILED", "{st}");
@@ -387,8 +428,13 @@ fn a_campaign_on_slurm_equals_the_local_run_and_retry_completes_a_failed_run() {
 
     // Retry: only shard 2, only its failed run; the others keep their files.
     std::fs::remove_file(&blocker).unwrap();
-    let kept = fail.join("shards/1/runs").join(local["runs"][0]["id"].as_str().unwrap());
-    let before = std::fs::metadata(kept.join("outcome.json")).unwrap().modified().unwrap();
+    let kept = fail
+        .join("shards/1/runs")
+        .join(local["runs"][0]["id"].as_str().unwrap());
+    let before = std::fs::metadata(kept.join("outcome.json"))
+        .unwrap()
+        .modified()
+        .unwrap();
     let o = amb(&cl.env())
         .args(["campaign", "submit", "--retry-failed"])
         .arg(&fail)
@@ -404,8 +450,14 @@ fn a_campaign_on_slurm_equals_the_local_run_and_retry_completes_a_failed_run() {
     let j = jobs_of(&fail);
     assert_eq!(j["attempts"].as_array().unwrap().len(), 2);
     assert_eq!(j["attempts"][1]["shards"], serde_json::json!([2]));
-    let after = std::fs::metadata(kept.join("outcome.json")).unwrap().modified().unwrap();
-    assert_eq!(before, after, "a finished run of another shard was run again");
+    let after = std::fs::metadata(kept.join("outcome.json"))
+        .unwrap()
+        .modified()
+        .unwrap();
+    assert_eq!(
+        before, after,
+        "a finished run of another shard was run again"
+    );
     assert_same_campaign(&local, &summary(&fail));
     // Nothing left to retry.
     let o = amb(&cl.env())
@@ -441,7 +493,10 @@ fn figures_of_a_100_run_campaign_over_the_slots() {
             .output()
             .unwrap();
         assert!(o.status.success(), "{}", text(&o));
-        lines.push(format!("local, --jobs {jobs}: {:.1} s", t.elapsed().as_secs_f64()));
+        lines.push(format!(
+            "local, --jobs {jobs}: {:.1} s",
+            t.elapsed().as_secs_f64()
+        ));
         reference.get_or_insert(summary(&out));
     }
     for shards in [1, 2, 4] {

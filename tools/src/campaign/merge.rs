@@ -111,7 +111,16 @@ pub struct MergeReport {
     pub duplicates: Vec<Duplicate>,
     /// Summaries without provenance (written before it was recorded): not verified.
     pub unverified: Vec<PathBuf>,
+    /// The merged report (`report.html`).
+    pub report: Option<PathBuf>,
+    /// Why there is no merged report.
+    pub no_report: Option<String>,
 }
+
+/// Why a merge wrote no report (the summary is written regardless).
+#[derive(Debug, thiserror::Error)]
+#[error("{0}")]
+pub struct NoReport(String);
 
 impl MergeReport {
     /// Every run of the campaign is in the merged summary and finished.
@@ -136,7 +145,11 @@ impl MergeReport {
             v.push(format!(
                 "{} run(s) missing (campaign index, shard): {}",
                 self.missing_runs.len(),
-                join(self.missing_runs.iter().map(|&k| format!("{k}{}", shard(k))))
+                join(
+                    self.missing_runs
+                        .iter()
+                        .map(|&k| format!("{k}{}", shard(k)))
+                )
             ));
         }
         for r in self.summary.runs.iter().filter(|r| !r.ok) {
@@ -170,6 +183,8 @@ pub fn read_summary(dir: &Path) -> Result<CampaignSummary, MergeError> {
 pub fn merge(dirs: &[PathBuf], out: &Path, overwrite: bool) -> Result<MergeReport, MergeError> {
     let mut first: Option<(PathBuf, CampaignSummary)> = None;
     let mut runs: BTreeMap<usize, (Outcome, PathBuf)> = BTreeMap::new();
+    // Each run's shard folder, for the report's plots.
+    let mut run_dirs: std::collections::HashMap<String, PathBuf> = Default::default();
     let mut duplicates: BTreeMap<usize, Duplicate> = BTreeMap::new();
     let mut shards_seen = Vec::new();
     let mut unverified = Vec::new();
@@ -253,6 +268,7 @@ pub fn merge(dirs: &[PathBuf], out: &Path, overwrite: bool) -> Result<MergeRepor
                     .push(p.clone());
                 continue;
             }
+            run_dirs.insert(r.id.clone(), d.join("runs").join(&r.id));
             runs.insert(r.index, (r.clone(), p.clone()));
         }
         if first.is_none() {
@@ -293,7 +309,10 @@ pub fn merge(dirs: &[PathBuf], out: &Path, overwrite: bool) -> Result<MergeRepor
         .is_some_and(|m| m.campaign == s.campaign);
     out_dir::claim(out, &s.campaign, &first_path, submission, overwrite, false)?;
     super::runner::write_summary(out, &s).map_err(MergeError::Write)?;
+    let report = report(dirs, out, &s, &run_dirs);
     Ok(MergeReport {
+        no_report: report.as_ref().err().map(|e| e.to_string()),
+        report: report.ok(),
         summary: s,
         shard_count: f.shard.map(|sh| sh.count),
         missing_shards,
@@ -301,4 +320,46 @@ pub fn merge(dirs: &[PathBuf], out: &Path, overwrite: bool) -> Result<MergeRepor
         duplicates: duplicates.into_values().collect(),
         unverified,
     })
+}
+
+/// The merged report, when the campaign file the shards name (their `campaign.json`)
+/// is still the one they ran (its digest); else why not.
+fn report(
+    dirs: &[PathBuf],
+    out: &Path,
+    s: &CampaignSummary,
+    run_dirs: &std::collections::HashMap<String, PathBuf>,
+) -> Result<PathBuf, NoReport> {
+    let no = |e: &dyn std::fmt::Display| NoReport(e.to_string());
+    let marker = dirs
+        .first()
+        .map(|d| d.join(out_dir::MARKER))
+        .ok_or_else(|| no(&"no shards"))?;
+    let m: out_dir::Marker = serde_json::from_slice(
+        &std::fs::read(&marker).map_err(|e| no(&format!("{}: {e}", marker.display())))?,
+    )
+    .map_err(|e| no(&format!("{}: {e}", marker.display())))?;
+    let c = super::spec::Campaign::load(Path::new(&m.spec)).map_err(|e| no(&e))?;
+    let now = super::provenance::campaign_sha256(&c).map_err(|e| no(&e))?;
+    if s.campaign_sha256.as_deref() != Some(now.as_str()) {
+        return Err(no(&format!(
+            "{} has changed since the shards ran",
+            c.path.display()
+        )));
+    }
+    #[cfg(feature = "plots")]
+    {
+        super::report::write_with_runs(&c, s, out, &|id| {
+            run_dirs
+                .get(id)
+                .cloned()
+                .unwrap_or_else(|| out.join("runs").join(id))
+        })
+        .map_err(|e| no(&e))
+    }
+    #[cfg(not(feature = "plots"))]
+    {
+        let _ = (out, run_dirs);
+        Err(no(&"built without plots"))
+    }
 }

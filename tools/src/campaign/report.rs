@@ -259,6 +259,17 @@ fn sweep_plot(s: &CampaignSummary, label: &str, path: &Path) -> Result<bool, Str
 
 /// Write `out/report.html` (and `out/campaign.png`); returns the report's path.
 pub fn write(c: &Campaign, s: &CampaignSummary, out: &Path) -> Result<PathBuf, String> {
+    write_with_runs(c, s, out, &|id| out.join("runs").join(id))
+}
+
+/// [`write`] for runs whose folders are elsewhere (a merge: in the shards' folders);
+/// `run_dir` gives a run's folder from its id.
+pub fn write_with_runs(
+    c: &Campaign,
+    s: &CampaignSummary,
+    out: &Path,
+    run_dir: &dyn Fn(&str) -> PathBuf,
+) -> Result<PathBuf, String> {
     let png = out.join("campaign.png");
     campaign_plot(c, s, &png)?;
     let label = c
@@ -354,7 +365,7 @@ recorded at {rate} Hz.</p>\n<h2>Verdicts</h2>\n<ul><li>static load ({stat}): {sc
     h.push_str("</table>\n<h2>Drops</h2>\n<p>The nominal drop (repeat 0) of each point; the repeats' plots are in <code>runs/&lt;id&gt;/plots/</code>.</p>\n");
     for r in s.runs.iter().filter(|r| r.repeat == 0) {
         let _ = writeln!(h, "<h3 id=\"{id}\">{id}</h3>", id = esc(&r.id));
-        let dir = out.join("runs").join(&r.id).join("plots");
+        let dir = run_dir(&r.id).join("plots");
         for name in [
             "orbit.png",
             "contact.png",

@@ -30,7 +30,7 @@ use super::spec::Campaign;
 use crate::output::{write_atomic, OutputError};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 /// The submission record in the campaign's folder.
 pub const SUBMISSION_FILE: &str = "cluster.json";
@@ -449,7 +449,6 @@ pub fn wait(
     progress: &mut dyn FnMut(&status::Status),
 ) -> Result<status::Status, ClusterError> {
     let mut last = String::new();
-    let t0 = Instant::now();
     loop {
         let st = status::of(s, true)?;
         let line = st.counts_line();
@@ -463,7 +462,6 @@ pub fn wait(
         if crate::rig_link::signals::stop_requested() {
             return Ok(st);
         }
-        let _ = t0;
         std::thread::sleep(poll);
     }
 }
