@@ -247,6 +247,94 @@ fn shards_from_scheduler_variables_merge_to_the_local_run_and_bad_merges_are_ref
             "a refused merge writes nothing"
         );
     }
+    // Bad submissions are refused naming what is wrong (exit 2), before a file is
+    // written or a job submitted.
+    let no_sbatch = std::env::temp_dir().join(format!("amb-cluster-{}-nopath", std::process::id()));
+    std::fs::create_dir_all(&no_sbatch).unwrap();
+    type Case<'a> = (Vec<String>, Vec<(String, String)>, &'a str);
+    let cases: Vec<Case> = vec![
+        (
+            vec!["--shards".into(), "0".into()],
+            vec![],
+            "--shards 0: between 1 and the campaign's 4 runs",
+        ),
+        (vec!["--shards".into(), "5".into()], vec![], "--shards 5"),
+        (
+            vec!["--scheduler".into(), "pbs".into()],
+            vec![],
+            "only `slurm`",
+        ),
+        (
+            vec!["--sbatch-arg=--array=1-9".into()],
+            vec![],
+            "sets --array itself",
+        ),
+        (
+            vec!["--sbatch-arg=account".into()],
+            vec![],
+            "one sbatch option",
+        ),
+        (
+            vec!["--time".into(), "soon".into()],
+            vec![],
+            "--time `soon`",
+        ),
+        (
+            vec!["--cpus-per-task".into(), "0".into()],
+            vec![],
+            "--cpus-per-task 0",
+        ),
+        (
+            vec![],
+            vec![("PATH".into(), no_sbatch.display().to_string())],
+            "`sbatch` not found on PATH",
+        ),
+    ];
+    for (args, vars, want) in cases {
+        let out = d.join("refused-submit");
+        let o = amb(&vars)
+            .args(["campaign", "submit"])
+            .arg(spec("quickstart.toml"))
+            .arg("--out")
+            .arg(&out)
+            .args(&args)
+            .output()
+            .unwrap();
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {}", text(&o));
+        assert!(
+            text(&o).contains(want),
+            "{args:?}: want `{want}`: {}",
+            text(&o)
+        );
+        assert!(
+            !out.exists(),
+            "{args:?}: a refused submission writes nothing"
+        );
+    }
+    let spaced = d.join("with space");
+    let o = amb(&[])
+        .args(["campaign", "submit"])
+        .arg(spec("quickstart.toml"))
+        .arg("--out")
+        .arg(&spaced)
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(2), "{}", text(&o));
+    assert!(
+        text(&o).contains("cannot go into an #SBATCH line"),
+        "{}",
+        text(&o)
+    );
+    assert!(!spaced.exists());
+    // `status` of a folder that is not a submission.
+    let o = amb(&[])
+        .args(["campaign", "status"])
+        .arg(&m)
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(2), "{}", text(&o));
+    assert!(text(&o).contains("not a submission folder"), "{}", text(&o));
+    let _ = std::fs::remove_dir_all(&no_sbatch);
     let _ = std::fs::remove_dir_all(&d);
 }
 

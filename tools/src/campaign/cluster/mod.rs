@@ -279,14 +279,9 @@ pub fn submit(
     // Every run generated, each set's first run built: a bad campaign is refused now,
     // not when its task starts.
     let plan = super::plan::plan(&c, None)?;
-    if !slurm::available() {
-        return Err(slurm::SlurmError::NotFound { cmd: "sbatch" }.into());
-    }
-    if overwrite && out.join(SUBMISSION_FILE).is_file() {
-        clear_submission(out)?;
-    }
-    out_dir::claim(out, &c.file.campaign.name, &c.path, false, overwrite, false)?;
-    let out_abs = absolute(out, "--out")?;
+    // Every path that goes into the scripts, checked before anything is written.
+    let out_abs = std::path::absolute(out)
+        .map_err(|e| ClusterError::Option(format!("--out {}: {e}", out.display())))?;
     let exe = std::env::current_exe()
         .and_then(std::fs::canonicalize)
         .map_err(|e| ClusterError::Option(format!("the amb binary: {e}")))?;
@@ -298,6 +293,16 @@ pub fn submit(
     ] {
         sbatch_safe(p, what)?;
     }
+    if !slurm::available() {
+        return Err(slurm::SlurmError::NotFound { cmd: "sbatch" }.into());
+    }
+    if overwrite && out.join(SUBMISSION_FILE).is_file() {
+        clear_submission(out)?;
+    }
+    out_dir::claim(out, &c.file.campaign.name, &c.path, false, overwrite, false)?;
+    // Now that it exists: without `..` or links.
+    let out_abs = absolute(&out_abs, "--out")?;
+    sbatch_safe(&out_abs, "--out")?;
     crate::output::check_space(out, plan.bytes_estimate)?;
     let mut s = Submission {
         scheduler: "slurm".into(),
