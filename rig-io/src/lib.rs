@@ -9,6 +9,7 @@
 //! | [`codec`] | messages ↔ frames with E2E protection; loss, repetition and corruption detection |
 //! | [`convert`] | controller types ↔ wire messages; state, command and refusal codes |
 //! | [`load`] | bus load of the real CAN bus a configuration stands for |
+//! | [`link_check`] | a SocketCAN interface as iproute2 reports it, graded against the `[bus]` profile and its load (`amb bus check`) |
 //! | [`dbc`] | the DBC file generated from the layout |
 //! | [`bus`] | the `Bus` trait every transport implements |
 //! | [`transport`] | SocketCAN (vcan or real), iceoryx2 shared memory, in-memory; opening by name |
@@ -25,6 +26,7 @@ pub mod dbc;
 pub mod faults;
 pub mod frame;
 pub mod layout;
+pub mod link_check;
 pub mod load;
 pub mod message;
 pub mod recorder;

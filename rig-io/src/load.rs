@@ -169,8 +169,34 @@ fn frame_time_s(p: &BusProfile, l: &MessageLayout) -> (f64, usize) {
 
 /// Load of the periodic traffic: sensor and command frames every cycle, AmpStatus
 /// every `amp_status_every` cycles, status at `status_rate_hz`. Event frames (alarm,
-/// operator) are rare and not counted.
+/// operator) are rare and not counted. Refused above 100 % on any channel.
 pub fn load(p: &BusProfile, loop_rate_hz: f64) -> Result<LoadReport, LoadError> {
+    let (rep, per_hz, fixed) = compute(p, loop_rate_hz)?;
+    if let Some((c, &l)) = rep.channel_load.iter().enumerate().find(|(_, &l)| l > 1.0) {
+        let max_rate_hz = (0..per_hz.len())
+            .map(|k| (1.0 - fixed[k]).max(0.0) / per_hz[k].max(1e-300))
+            .fold(f64::INFINITY, f64::min);
+        return Err(LoadError::Overload {
+            load: 100.0 * l,
+            channel: c,
+            max_rate_hz,
+            table: rep.table(),
+        });
+    }
+    Ok(rep)
+}
+
+/// [`load`] without the refusal above 100 %: the table of any valid profile, for
+/// checks that grade the load themselves ([`crate::link_check`]). A bad profile is
+/// still an error.
+pub fn report(p: &BusProfile, loop_rate_hz: f64) -> Result<LoadReport, LoadError> {
+    compute(p, loop_rate_hz).map(|(rep, _, _)| rep)
+}
+
+/// The report, and per channel the load per Hz of loop rate and the fixed-rate load.
+type Computed = (LoadReport, Vec<f64>, Vec<f64>);
+
+fn compute(p: &BusProfile, loop_rate_hz: f64) -> Result<Computed, LoadError> {
     let bad = |m: &str| Err(LoadError::Profile(m.to_string()));
     if !(p.nominal_bitrate > 0.0 && p.nominal_bitrate <= 1e6) {
         return bad("nominal_bitrate must be in (0, 1 Mbit/s] (ISO 11898-2 arbitration)");
@@ -231,18 +257,7 @@ pub fn load(p: &BusProfile, loop_rate_hz: f64) -> Result<LoadReport, LoadError> 
         lines,
         channel_load,
     };
-    if let Some((c, &l)) = rep.channel_load.iter().enumerate().find(|(_, &l)| l > 1.0) {
-        let max_rate_hz = (0..per_hz.len())
-            .map(|k| (1.0 - fixed[k]).max(0.0) / per_hz[k].max(1e-300))
-            .fold(f64::INFINITY, f64::min);
-        return Err(LoadError::Overload {
-            load: 100.0 * l,
-            channel: c,
-            max_rate_hz,
-            table: rep.table(),
-        });
-    }
-    Ok(rep)
+    Ok((rep, per_hz, fixed))
 }
 
 #[cfg(test)]
