@@ -233,7 +233,10 @@ impl LinkInfo {
             if self.up { "up" } else { "down" }
         );
         if let Some(o) = &self.operstate {
-            s += &format!(" (operstate {o}{})", if self.carrier { "" } else { ", no carrier" });
+            s += &format!(
+                " (operstate {o}{})",
+                if self.carrier { "" } else { ", no carrier" }
+            );
         }
         if let Some(m) = self.mtu {
             let what = match m {
@@ -439,15 +442,13 @@ pub fn parse_ip_json(name: &str, json: &str) -> Result<LinkInfo, LinkError> {
         });
     }
     let li = raw.linkinfo;
-    info.kind = Some(
-        match li.as_ref().and_then(|l| l.info_kind.as_deref()) {
-            Some("can") => LinkKind::Can,
-            Some("vcan") => LinkKind::Vcan,
-            Some("vxcan") => LinkKind::Vxcan,
-            Some(k) => LinkKind::Other(k.to_string()),
-            None => LinkKind::Other("none".into()),
-        },
-    );
+    info.kind = Some(match li.as_ref().and_then(|l| l.info_kind.as_deref()) {
+        Some("can") => LinkKind::Can,
+        Some("vcan") => LinkKind::Vcan,
+        Some("vxcan") => LinkKind::Vxcan,
+        Some(k) => LinkKind::Other(k.to_string()),
+        None => LinkKind::Other("none".into()),
+    });
     if let Some(li) = li {
         info.can_stats = li.info_xstats;
         if let Some(d) = li.info_data {
@@ -456,7 +457,11 @@ pub fn parse_ip_json(name: &str, json: &str) -> Result<LinkInfo, LinkError> {
             info.state = d.state.as_deref().map(CanState::parse);
             info.berr_counter = d.berr_counter;
             info.restart_ms = d.restart_ms;
-            info.bitrate_bps = d.bittiming.as_ref().map(|b| b.bitrate).or(d.bittiming_bitrate);
+            info.bitrate_bps = d
+                .bittiming
+                .as_ref()
+                .map(|b| b.bitrate)
+                .or(d.bittiming_bitrate);
             info.data_bitrate_bps = d
                 .data_bittiming
                 .as_ref()
@@ -465,7 +470,11 @@ pub fn parse_ip_json(name: &str, json: &str) -> Result<LinkInfo, LinkError> {
             if let Some(sp) = d.bittiming.as_ref().and_then(|b| b.sample_point.as_ref()) {
                 info.sample_point = Some(sp.value(name)?);
             }
-            if let Some(sp) = d.data_bittiming.as_ref().and_then(|b| b.sample_point.as_ref()) {
+            if let Some(sp) = d
+                .data_bittiming
+                .as_ref()
+                .and_then(|b| b.sample_point.as_ref())
+            {
                 info.data_sample_point = Some(sp.value(name)?);
             }
             // An unconfigured controller reports 0 bit/s.
@@ -489,7 +498,15 @@ pub fn ip_program() -> String {
 pub fn read_link(name: &str) -> Result<LinkInfo, LinkError> {
     let program = ip_program();
     let out = Command::new(&program)
-        .args(["-details", "-statistics", "-json", "link", "show", "dev", name])
+        .args([
+            "-details",
+            "-statistics",
+            "-json",
+            "link",
+            "show",
+            "dev",
+            name,
+        ])
         .output()
         .map_err(|e| LinkError::NoIp {
             program: program.clone(),
@@ -684,7 +701,12 @@ pub fn check(
     for (k, i) in links.iter().enumerate() {
         use Severity::{Error, Warning};
         if !i.exists {
-            push(i, Error, "missing", format!("{} does not exist", i.name));
+            push(
+                i,
+                Error,
+                "missing",
+                "the interface does not exist (`ip link show` lists those there are)".into(),
+            );
             continue;
         }
         if i.link_type.as_deref().is_some_and(|t| t != "can") {
@@ -847,7 +869,8 @@ pub fn check(
         let (nominal, data, rates) = match (real, i.bitrate_bps) {
             (true, Some(b)) => (
                 b as f64,
-                i.data_bitrate_bps.map_or(profile.data_bitrate, |d| d as f64),
+                i.data_bitrate_bps
+                    .map_or(profile.data_bitrate, |d| d as f64),
                 "interface",
             ),
             _ => (profile.nominal_bitrate, profile.data_bitrate, "profile"),
@@ -1012,7 +1035,10 @@ mod tests {
         assert_eq!(v.restart_ms, None);
         assert_eq!(v.can_stats, None);
         let s = v.stats.unwrap();
-        assert_eq!((s.rx_packets, s.tx_packets, s.rx_over_errors), (1042, 1042, 0));
+        assert_eq!(
+            (s.rx_packets, s.tx_packets, s.rx_over_errors),
+            (1042, 1042, 0)
+        );
         let mut v1 = v.clone();
         v1.name = "vcan1".into();
         let r = check(&[v, v1], &BusProfile::default(), RATE).unwrap();
@@ -1048,7 +1074,10 @@ mod tests {
         .unwrap();
         assert!(!r.ok);
         assert_eq!(codes(&r, Severity::Error), ["down"]);
-        assert!(r.refusal().unwrap().contains("vcan0: the interface is down"));
+        assert!(r
+            .refusal()
+            .unwrap()
+            .contains("vcan0: the interface is down"));
     }
 
     #[test]
@@ -1063,7 +1092,11 @@ mod tests {
         assert_eq!(c.data_bitrate_bps, Some(8_000_000));
         assert_eq!(c.data_sample_point, Some(0.8));
         assert_eq!(c.ctrlmode, ["BERR-REPORTING", "FD"]);
-        assert!(c.ctrlmode_supported.as_ref().unwrap().contains(&"FD".to_string()));
+        assert!(c
+            .ctrlmode_supported
+            .as_ref()
+            .unwrap()
+            .contains(&"FD".to_string()));
         assert_eq!(c.restart_ms, Some(100));
         assert_eq!(c.state, Some(CanState::ErrorActive));
         assert_eq!(c.berr_counter, Some(BerrCounter { tx: 0, rx: 0 }));
@@ -1115,7 +1148,10 @@ mod tests {
         // The same one-interface bus as vcan: no bit rate, so no refusal.
         let r = check(&[parse("vcan-up", "vcan0")], &BusProfile::default(), RATE).unwrap();
         assert!(r.ok, "{}", r.text());
-        assert_eq!(codes(&r, Severity::Warning), ["virtual", "load-high", "channels"]);
+        assert_eq!(
+            codes(&r, Severity::Warning),
+            ["virtual", "load-high", "channels"]
+        );
     }
 
     #[test]
@@ -1137,7 +1173,10 @@ mod tests {
             codes(&r, Severity::Warning),
             ["berr-reporting-off", "no-restart"]
         );
-        assert!(r.refusal().unwrap().contains("BUS-OFF (tx error counter 256)"));
+        assert!(r
+            .refusal()
+            .unwrap()
+            .contains("BUS-OFF (tx error counter 256)"));
     }
 
     #[test]
@@ -1150,7 +1189,7 @@ mod tests {
         assert!(c.ctrlmode.is_empty());
         assert_eq!(c.restart_ms, Some(0));
         // Against the FD profile: classic MTU, and both bit rates wrong.
-        let r = check(&[c.clone()], &BusProfile::default(), 1000.0).unwrap();
+        let r = check(std::slice::from_ref(&c), &BusProfile::default(), 1000.0).unwrap();
         assert_eq!(
             codes(&r, Severity::Error),
             ["classic-mtu", "bitrate", "data-bitrate"]
@@ -1162,7 +1201,7 @@ mod tests {
             channels: 1,
             ..BusProfile::default()
         };
-        let r = check(&[c.clone()], &p, 200.0).unwrap();
+        let r = check(std::slice::from_ref(&c), &p, 200.0).unwrap();
         assert!(r.ok, "{}", r.text());
         let want = load::load(&p, 200.0).unwrap().channel_load[0];
         assert_eq!(r.loads[0].load, want);
@@ -1175,7 +1214,12 @@ mod tests {
         assert_eq!(burst as usize, sensor_parts.max(ctrl_parts));
         assert_eq!(
             codes(&r, Severity::Warning),
-            ["berr-reporting-off", "no-restart", "load-high", "txqueuelen"]
+            [
+                "berr-reporting-off",
+                "no-restart",
+                "load-high",
+                "txqueuelen"
+            ]
         );
         // 1 kHz on the 500 k classic bus does not fit.
         let r = check(&[c], &p, 1000.0).unwrap();
@@ -1186,7 +1230,10 @@ mod tests {
     fn missing_and_not_can() {
         let r = check(&[LinkInfo::missing("can9")], &BusProfile::default(), RATE).unwrap();
         assert_eq!(codes(&r, Severity::Error), ["missing"]);
-        assert_eq!(r.refusal().unwrap(), "can9: can9 does not exist");
+        assert_eq!(
+            r.refusal().unwrap(),
+            "can9: the interface does not exist (`ip link show` lists those there are)"
+        );
         let lo = r#"[{"ifindex":1,"ifname":"lo","flags":["LOOPBACK","UP","LOWER_UP"],"mtu":65536,"qdisc":"noqueue","operstate":"UNKNOWN","txqlen":1000,"link_type":"loopback"}]"#;
         let l = parse_ip_json("lo", lo).unwrap();
         assert_eq!(l.kind, Some(LinkKind::Other("none".into())));
@@ -1198,15 +1245,18 @@ mod tests {
     fn older_iproute2_and_bad_json() {
         // Before 5.16 the sample point was a JSON number.
         let old = fixture("can-fd").replace("\"0.750\"", "0.750");
-        assert_eq!(parse_ip_json("can0", &old).unwrap().sample_point, Some(0.75));
+        assert_eq!(
+            parse_ip_json("can0", &old).unwrap().sample_point,
+            Some(0.75)
+        );
         for bad in ["", "{}", "[]", "[{\"ifname\":\"can0\",\"mtu\":\"x\"}]"] {
             assert!(
                 matches!(parse_ip_json("can0", bad), Err(LinkError::Json { .. })),
                 "{bad}"
             );
         }
-        let e = parse_ip_json("can0", &fixture("can-fd").replace("\"0.750\"", "\"x\""))
-            .unwrap_err();
+        let e =
+            parse_ip_json("can0", &fixture("can-fd").replace("\"0.750\"", "\"x\"")).unwrap_err();
         assert!(e.to_string().contains("sample_point `x`"), "{e}");
     }
 }

@@ -164,7 +164,7 @@ enum Cmd {
         #[arg(long)]
         no_plots: bool,
     },
-    /// Bus utilities: candump logs, playback, bus load, the DBC file.
+    /// Bus utilities: candump logs, playback, bus load, interface check, the DBC file.
     #[command(subcommand)]
     Bus(crate::cmd_bus::BusCmd),
     /// Real-time factor of the reference drops (expander 10 s from 30 000 rpm, 9 t
@@ -303,10 +303,12 @@ pub fn main() -> ExitCode {
             ),
         },
         Cmd::Plant(a) => crate::cmd_bus::cmd_plant(&a),
-        Cmd::Controller(a) => crate::cmd_bus::cmd_controller(&a),
+        // Exit 1 when it refuses the bus (its start check), 2 for bad input.
+        Cmd::Controller(a) => run_time!(crate::cmd_bus::cmd_controller(&a)),
         Cmd::Operator(a) => crate::cmd_bus::cmd_operator(&a),
         // Its own exit codes: 1 for a refusal or a timeout, 2 for bad input.
         Cmd::Console(a) => return crate::console::cmd_console(&a),
+        Cmd::Bus(crate::cmd_bus::BusCmd::Check(a)) => run_time!(crate::cmd_bus::cmd_bus_check(&a)),
         Cmd::Bus(c) => crate::cmd_bus::cmd_bus(&c),
     };
     match r {

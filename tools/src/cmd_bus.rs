@@ -1,8 +1,10 @@
-//! The bus commands of `amb`: `plant`, `controller`, `operator` and `bus dump|play|load|dbc`.
+//! The bus commands of `amb`: `plant`, `controller`, `operator` and `bus
+//! dump|play|load|check|dbc|bench`.
 
 use crate::cosim::setup::{recorder_config, RecordSettings};
 use crate::cosim::Scenario;
 use crate::rig_link::controller_node::{ControllerNode, ControllerOptions};
+use crate::rig_link::exit::CommandError;
 use crate::rig_link::operator::{parse_script, Operator};
 use crate::rig_link::plant_node::{PlantClock, PlantNode, PlantOptions};
 use crate::rig_link::{bus_tools, signals};
@@ -10,6 +12,7 @@ use clap::{Args, Subcommand, ValueEnum};
 use plant_model::RigConfig;
 use rig_io::codec::Shape;
 use rig_io::faults::{FaultConfig, FaultyBus};
+use rig_io::link_check;
 use rig_io::load::{self, BusProfile};
 use rig_io::recorder::mcap_out::{RecordCompression, RecordEncoding, RecordInfo};
 use rig_io::recorder::run::RecorderConfig;
@@ -126,6 +129,14 @@ pub struct ControllerArgs {
     /// Print the summary as JSON (cycles, final state, alarms, operator commands).
     #[arg(long)]
     pub json: bool,
+    /// Do not check the SocketCAN interfaces at start (`amb bus check`: exists, up,
+    /// MTU, bit rates against [bus], bus state, load). For an interface iproute2
+    /// cannot describe (no `ip` on the machine, a driver outside SocketCAN's netlink
+    /// interface) or a bus deliberately run against a different profile; the
+    /// controller then finds out about a bus that cannot carry the loop only from
+    /// missed samples.
+    #[arg(long)]
+    pub no_bus_check: bool,
     /// Drop recorder: write a record (drop-NNNNNN.mcap) per trigger (drop, alarm,
     /// delevitation) into this folder; the drop counter survives restarts.
     #[arg(long, value_name = "DIR")]
@@ -217,6 +228,12 @@ pub enum BusCmd {
         /// Rig file (configs/rigs/*.toml) with its [bus] profile and [controller].
         rig: PathBuf,
     },
+    /// Check SocketCAN interfaces against the rig's [bus] profile and its load:
+    /// exists, up, classic or FD MTU, bit rate and data bit rate, berr-reporting,
+    /// restart-ms, txqueuelen, bus state and error counters (from `ip -details
+    /// -statistics -json link`). Exit 0 when the controller would start, 1 when it
+    /// would refuse the bus (an error finding), 2 on bad input.
+    Check(CheckArgs),
     /// Print the DBC file of the protocol (configs/can/amb-hil.dbc).
     Dbc,
     /// Lockstep cycles per second of the bus itself (sample → command round trips
@@ -240,6 +257,24 @@ pub enum BusCmd {
         #[arg(long)]
         cycles: u64,
     },
+}
+
+#[derive(Args, Debug)]
+pub struct CheckArgs {
+    /// The SocketCAN interface (`can0`), or two (`can0+can1`: rig frames on the
+    /// first, controller frames on the second).
+    #[arg(long)]
+    pub bus: String,
+    /// Rig file (configs/rigs/*.toml) whose [bus] profile and loop rate the bus must
+    /// carry (default: the default two-channel CAN FD profile at 1/8 Mbit/s and a
+    /// 10 kHz loop).
+    pub rig: Option<PathBuf>,
+    /// Frame shape the nodes will use (default: the rig's [bus] shape).
+    #[arg(long, value_enum)]
+    pub shape: Option<ShapeArg>,
+    /// Print the interfaces, loads and findings as JSON.
+    #[arg(long)]
+    pub json: bool,
 }
 
 fn load_rig(rig: &Path) -> Result<(RigConfig, String, String), String> {
@@ -434,11 +469,94 @@ pub fn cmd_plant(a: &PlantArgs) -> Result<(), String> {
     Ok(())
 }
 
-pub fn cmd_controller(a: &ControllerArgs) -> Result<(), String> {
+/// Check a SocketCAN bus (`vcan0`, `can0+can1`) against `profile` at `loop_rate_hz`;
+/// `None` for a bus that is not SocketCAN (shared memory has no interface). A bad bus
+/// name or profile, or an interface iproute2 cannot describe, is bad input.
+pub fn bus_check(
+    bus: &str,
+    profile: &BusProfile,
+    loop_rate_hz: f64,
+) -> Result<Option<link_check::CheckReport>, String> {
+    let spec = transport::BusSpec::parse(bus).map_err(|e| e.to_string())?;
+    match spec {
+        transport::BusSpec::Can(ifs) => link_check::check_bus(&ifs, profile, loop_rate_hz)
+            .map(Some)
+            .map_err(|e| format!("bus check of {bus}: {e}")),
+        transport::BusSpec::Shm(_) => Ok(None),
+    }
+}
+
+/// `amb bus check`: exit 1 when the controller would refuse the bus.
+pub fn cmd_bus_check(a: &CheckArgs) -> Result<(), CommandError> {
+    if a.bus.starts_with("shm:") {
+        return Err(CommandError::Input(format!(
+            "--bus {}: `amb bus check` checks SocketCAN interfaces (can0, vcan0+vcan1); shared memory has no interface to check",
+            a.bus
+        )));
+    }
+    let (profile, loop_rate_hz) = match &a.rig {
+        Some(r) => {
+            let (rig, _, file) = load_rig(r)?;
+            let ctrl =
+                crate::cosim::setup::controller_config(&rig, &file).map_err(|e| e.to_string())?;
+            let mut p = bus_profile(&rig, &file)?;
+            if let Some(s) = a.shape {
+                p.shape = s.into();
+            }
+            (p, ctrl.loop_rate_hz)
+        }
+        None => {
+            let mut p = BusProfile::default();
+            if let Some(s) = a.shape {
+                p.shape = s.into();
+            }
+            (p, amb_controller::config::default_loop_rate_hz())
+        }
+    };
+    let Some(r) = bus_check(&a.bus, &profile, loop_rate_hz)? else {
+        return Err(CommandError::Input(format!(
+            "--bus {}: not a SocketCAN bus",
+            a.bus
+        )));
+    };
+    if a.json {
+        print_json(&r)?;
+    } else {
+        print!("{}", r.text());
+    }
+    match r.refusal() {
+        Some(why) => Err(CommandError::Failed(format!(
+            "bus check: the controller refuses {}: {why}",
+            a.bus
+        ))),
+        None => Ok(()),
+    }
+}
+
+pub fn cmd_controller(a: &ControllerArgs) -> Result<(), CommandError> {
     signals::install();
     let (rig, _text, file) = load_rig(&a.rig)?;
     let ctrl = crate::cosim::setup::controller_config(&rig, &file).map_err(|e| e.to_string())?;
     let profile = check_load(&rig, &file, ctrl.loop_rate_hz, a.bus.shape)?;
+    if !a.no_bus_check {
+        // The interfaces must carry the loop before the controller opens them.
+        if let Some(r) = bus_check(&a.bus.bus, &profile, ctrl.loop_rate_hz)? {
+            for w in r.warnings() {
+                eprintln!(
+                    "amb controller: bus check: warning {}: {}",
+                    w.interface, w.message
+                );
+            }
+            if let Some(why) = r.refusal() {
+                return Err(CommandError::Failed(format!(
+                    "the controller refuses the bus {}: {why} (amb bus check --bus {} {} for the whole report; --no-bus-check skips the check)",
+                    a.bus.bus,
+                    a.bus.bus,
+                    a.rig.display()
+                )));
+            }
+        }
+    }
     let sc = match &a.scenario {
         Some(p) => Some(scenario_or_default(Some(p), &rig)?),
         None => None,
@@ -597,6 +715,8 @@ pub fn cmd_bus(c: &BusCmd) -> Result<(), String> {
                 Err(e) => Err(format!("{file}: [bus]: {e}")),
             }
         }
+        // The command line routes it to `cmd_bus_check` itself (exit 1 on a refusal).
+        BusCmd::Check(a) => cmd_bus_check(a).map_err(|e| e.to_string()),
         BusCmd::Dbc => {
             print!("{}", rig_io::dbc::generate());
             Ok(())
