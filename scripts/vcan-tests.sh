@@ -11,7 +11,9 @@
 #   3. candump/canplayer interop both ways: `amb bus play` of a candump log captured by
 #      candump, and canplayer of the same log captured by `amb bus dump`;
 #   4. `amb bus bench` on vcan0 (lockstep cycles per second; a benchmark, not a test);
-#   5. the quickstart campaign with `--bus vcan0`.
+#   5. the quickstart campaign with `--bus vcan0`;
+#   6. `amb bus check` of vcan0+vcan1 (up), then with vcan1 down (and the controller's
+#      start check refusing it).
 # Results land in OUT (default target/vcan-out); tools/tests/vcan_guest.rs asserts on
 # them. On a host whose kernel has vcan, run the same tests natively instead:
 #   sudo modprobe vcan; sudo ip link add vcan0 type vcan; sudo ip link add vcan1 type vcan
@@ -95,5 +97,15 @@ for r in /tmp/camp-vcan/runs/*/plant.json; do
   id=$(basename $(dirname $r))
   echo "$id $(grep -o "\"digest\": \"[0-9a-f]*\"" $r | cut -d\" -f4) $(grep -o "\"digest\": \"[0-9a-f]*\"" /tmp/camp-inproc/runs/$id/plant.json | cut -d\" -f4)" >> out/campaign-digests.txt
 done
+# amb bus check on vcan: what the interfaces are, and a downed one refused.
+amb bus check --bus vcan0+vcan1 $RIG --json > out/bus-check.json 2> out/bus-check.err
+echo "rc=$?" >> out/bus-check.err
+ip -details -statistics -json link show dev vcan0 > out/ip-vcan0.json
+ip link set vcan1 down
+amb bus check --bus vcan0+vcan1 $RIG --json > out/bus-check-down.json 2> out/bus-check-down.err
+echo "rc=$?" >> out/bus-check-down.err
+amb controller $RIG --bus vcan0+vcan1 --wait-rig 1 > out/ctrl-down.json 2> out/ctrl-down.err
+echo "rc=$?" >> out/ctrl-down.err
+ip link set vcan1 up
 echo guest done
 '

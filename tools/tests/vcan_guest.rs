@@ -78,6 +78,71 @@ fn plant_and_controller_on_vcan() {
         assert_eq!(r[1], r[2], "{}: vcan vs in-process digest", r[0]);
     }
 
+    // 6. `amb bus check` on vcan0+vcan1: vcan, up, the FD MTU the guest sets (72), no
+    //    bit timing, so the load is that of the [bus] profile (`amb bus load`); only
+    //    warnings. With vcan1 down: refused (exit 1), and so is the controller's start.
+    let bc = json(&dir, "bus-check.json");
+    assert!(read(&dir, "bus-check.err").contains("rc=0"), "{bc}");
+    assert_eq!(bc["ok"], true, "{bc}");
+    let want = rig_io::load::load(&rig_io::load::BusProfile::default(), 10_000.0).unwrap();
+    for (k, name) in ["vcan0", "vcan1"].into_iter().enumerate() {
+        let i = &bc["interfaces"][k];
+        assert_eq!(i["name"], name, "{bc}");
+        assert_eq!(i["exists"], true, "{i}");
+        assert_eq!(i["kind"], "vcan", "{i}");
+        assert_eq!(i["link_type"], "can", "{i}");
+        assert_eq!(i["up"], true, "{i}");
+        assert_eq!(i["mtu"], 72, "{i}");
+        for none in [
+            "bitrate_bps",
+            "data_bitrate_bps",
+            "state",
+            "berr_counter",
+            "restart_ms",
+        ] {
+            assert!(i[none].is_null(), "{none}: {i}");
+        }
+        assert!(i["stats"]["tx_packets"].as_u64().unwrap() > 0, "{i}");
+        let l = &bc["loads"][k];
+        assert_eq!(l["rates"], "profile", "{l}");
+        assert_eq!(l["load"].as_f64(), Some(want.channel_load[k]), "{l}");
+    }
+    // The parser read what the guest's iproute2 printed (not only our fixtures).
+    let raw = read(&dir, "ip-vcan0.json");
+    let v0 = rig_io::link_check::parse_ip_json("vcan0", &raw).unwrap();
+    assert_eq!(v0.kind, Some(rig_io::link_check::LinkKind::Vcan), "{raw}");
+    assert_eq!(v0.mtu, Some(72), "{raw}");
+    let findings = bc["findings"].as_array().unwrap();
+    assert!(findings.iter().all(|f| f["severity"] == "warning"), "{bc}");
+    for name in ["vcan0", "vcan1"] {
+        assert!(
+            findings
+                .iter()
+                .any(|f| f["interface"] == name && f["code"] == "virtual"),
+            "{bc}"
+        );
+    }
+    let down = json(&dir, "bus-check-down.json");
+    assert!(read(&dir, "bus-check-down.err").contains("rc=1"), "{down}");
+    assert_eq!(down["ok"], false, "{down}");
+    assert_eq!(down["interfaces"][1]["up"], false, "{down}");
+    let errors: Vec<&Value> = down["findings"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|f| f["severity"] == "error")
+        .collect();
+    assert_eq!(errors.len(), 1, "{down}");
+    assert_eq!(errors[0]["interface"], "vcan1", "{down}");
+    assert_eq!(errors[0]["code"], "down", "{down}");
+    let e = read(&dir, "ctrl-down.err");
+    assert!(e.contains("rc=1"), "{e}");
+    assert!(
+        e.contains("the controller refuses the bus vcan0+vcan1"),
+        "{e}"
+    );
+    assert!(e.contains("vcan1: the interface is down"), "{e}");
+
     // 2. The lockstep bus tests, run on vcan inside the guest.
     let t = read(&dir, "tests.txt");
     assert!(t.contains("test result: ok. 4 passed"), "{t}");
