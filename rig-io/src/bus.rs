@@ -52,6 +52,11 @@ pub trait Bus {
     fn transport_loss(&self) -> Option<TransportLoss> {
         None
     }
+    /// The bus's error state and what this node's socket lost, when the transport has
+    /// them (SocketCAN); `None` for transports without a CAN controller.
+    fn health(&self) -> Option<crate::bus_health::BusHealth> {
+        None
+    }
 }
 
 impl<B: Bus + ?Sized> Bus for Box<B> {
@@ -66,6 +71,9 @@ impl<B: Bus + ?Sized> Bus for Box<B> {
     }
     fn transport_loss(&self) -> Option<TransportLoss> {
         (**self).transport_loss()
+    }
+    fn health(&self) -> Option<crate::bus_health::BusHealth> {
+        (**self).health()
     }
 }
 

@@ -220,6 +220,10 @@ impl<B: Bus> Bus for FaultyBus<B> {
     fn name(&self) -> &str {
         self.inner.name()
     }
+
+    fn health(&self) -> Option<crate::bus_health::BusHealth> {
+        self.inner.health()
+    }
 }
 
 #[cfg(test)]

@@ -11,12 +11,14 @@
 //! | [`load`] | bus load of the real CAN bus a configuration stands for |
 //! | [`dbc`] | the DBC file generated from the layout |
 //! | [`bus`] | the `Bus` trait every transport implements |
+//! | [`bus_health`] | a CAN bus's error state from error frames and counters; what a socket lost (TX queue full, RX overruns) |
 //! | [`transport`] | SocketCAN (vcan or real), iceoryx2 shared memory, in-memory; opening by name |
 //! | [`candump`] | candump `-L` log files: write and parse |
 //! | [`faults`] | seeded, bounded fault injection around any bus |
 //! | [`recorder`] | the drop recorder: lock-free hand-off, trigger / pretrigger window |
 
 pub mod bus;
+pub mod bus_health;
 pub mod candump;
 pub mod codec;
 pub mod convert;

@@ -328,6 +328,12 @@ impl rig_io::Bus for NodeBus {
             NodeBus::Faulty(b) => b.transport_loss(),
         }
     }
+    fn health(&self) -> Option<rig_io::bus_health::BusHealth> {
+        match self {
+            NodeBus::Plain(b) => b.health(),
+            NodeBus::Faulty(b) => b.health(),
+        }
+    }
 }
 
 fn open(b: &BusArgs, node: u8) -> Result<NodeBus, String> {

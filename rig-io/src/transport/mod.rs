@@ -103,6 +103,12 @@ impl Bus for AnyBus {
             AnyBus::Shm(b) => b.transport_loss(),
         }
     }
+    fn health(&self) -> Option<crate::bus_health::BusHealth> {
+        match self {
+            AnyBus::Can(b) => b.health(),
+            AnyBus::Shm(b) => b.health(),
+        }
+    }
 }
 
 impl BusSpec {
