@@ -114,6 +114,8 @@ pub struct Controller {
     axes: [Option<AxisController>; MAX_AXES],
     supervisor: Supervisor,
     watchdog: Watchdog,
+    /// The link reports a bus fault (bus-off, error-passive too long).
+    bus_fault: bool,
     out: Command,
 }
 
@@ -143,8 +145,19 @@ impl Controller {
             axes: built.axes,
             supervisor,
             watchdog: Watchdog::new(config.watchdog.max_consecutive_missed),
+            bus_fault: false,
             out: Command::default(),
         })
+    }
+
+    /// Whether the bus is faulty now (the link's judgement of its error state: bus-off,
+    /// or error-passive for longer than the rig allows). While it is, every step raises
+    /// [`AlarmFlags::BUS`]: the alarm action runs once (drop with the coast-down, or
+    /// e-stop), the alarm stays latched after the bus has come back, and the rotor
+    /// levitates again only after the operator's `reset` (refused to arm while the
+    /// fault is still there, since the next step latches it again).
+    pub fn set_bus_fault(&mut self, fault: bool) {
+        self.bus_fault = fault;
     }
 
     /// An operator command, applied at once; its events come with the next step.
@@ -164,6 +177,9 @@ impl Controller {
         let mut alarms = AlarmFlags::NONE;
         if wd.alarm {
             alarms = alarms.union(AlarmFlags::WATCHDOG);
+        }
+        if self.bus_fault {
+            alarms = alarms.union(AlarmFlags::BUS);
         }
         if !channels_good(input, self.planes, self.layout.axial) {
             alarms = alarms.union(AlarmFlags::SENSOR_FAULT);

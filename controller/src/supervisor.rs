@@ -162,10 +162,14 @@ impl AlarmFlags {
     pub const SENSOR_FAULT: AlarmFlags = AlarmFlags(2);
     /// More than N consecutive sensor samples missed.
     pub const WATCHDOG: AlarmFlags = AlarmFlags(4);
-    const ALL: [(AlarmFlags, &'static str); 3] = [
+    /// The bus the controller talks to is faulty: bus-off, or error-passive for longer
+    /// than the rig allows (the link reports it: [`crate::Controller::set_bus_fault`]).
+    pub const BUS: AlarmFlags = AlarmFlags(8);
+    const ALL: [(AlarmFlags, &'static str); 4] = [
         (AlarmFlags::POSITION, "position"),
         (AlarmFlags::SENSOR_FAULT, "sensor fault"),
         (AlarmFlags::WATCHDOG, "watchdog"),
+        (AlarmFlags::BUS, "bus fault"),
     ];
 
     pub fn contains(self, other: AlarmFlags) -> bool {

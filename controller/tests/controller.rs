@@ -410,3 +410,52 @@ fn scenario_speed_trigger_and_sensor_fault_drop_all_axes() {
         .events
         .contains(&Event::SamplesMissed { count: 1 }));
 }
+
+/// A bus fault (the link's judgement: bus-off, error-passive too long) raises the bus
+/// alarm once, drops the levitated rotor with the configured action, stays latched
+/// after the bus has come back, and arming waits for the operator's reset.
+#[test]
+fn a_bus_fault_drops_and_levitation_waits_for_reset() {
+    let mut cfg = fixture();
+    cfg.scenario = None;
+    let mut run = Run::new(&cfg);
+    run.c.command(Cmd::Arm).unwrap();
+    run.c.command(Cmd::Levitate).unwrap();
+    run.until(State::Levitated, 10_000);
+    let before = run.events.len();
+    run.c.set_bus_fault(true);
+    let out = run.cycles(1).clone();
+    assert!(out.alarms.contains(AlarmFlags::BUS), "{:?}", out.alarms);
+    assert_eq!(out.state, State::Dropped);
+    assert_eq!(out.enable_mask, AxisMask::NONE);
+    assert_eq!(format!("{}", AlarmFlags::BUS), "bus fault");
+    // Raised once, however long the fault lasts.
+    run.cycles(50);
+    let raised = run.events[before..]
+        .iter()
+        .filter(|e| matches!(e, Event::AlarmRaised { alarm } if *alarm == AlarmFlags::BUS))
+        .count();
+    assert_eq!(raised, 1, "{:?}", &run.events[before..]);
+    // The bus comes back (the kernel's restart-ms): still latched, no levitation.
+    run.c.set_bus_fault(false);
+    run.until(State::Landed, 200_000);
+    assert!(run.c.last_command().alarms.contains(AlarmFlags::BUS));
+    assert!(
+        run.c.command(Cmd::Arm).is_err(),
+        "armed with the bus alarm latched"
+    );
+    run.c.command(Cmd::Reset).unwrap();
+    run.cycles(1);
+    run.c.command(Cmd::Arm).unwrap();
+    run.c.command(Cmd::Levitate).unwrap();
+    run.until(State::Levitated, 10_000);
+    // A fault still there at the reset is latched again at the next step.
+    run.c.set_bus_fault(true);
+    run.cycles(1);
+    run.c.set_bus_fault(true);
+    run.until(State::Landed, 200_000);
+    run.c.command(Cmd::Reset).unwrap();
+    run.cycles(1);
+    assert!(run.c.last_command().alarms.contains(AlarmFlags::BUS));
+    assert!(run.c.command(Cmd::Arm).is_err());
+}

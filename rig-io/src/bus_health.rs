@@ -51,7 +51,18 @@ pub const WARNING_LIMIT: u8 = 96;
 pub const PASSIVE_LIMIT: u8 = 128;
 
 /// The CAN controller's fault-confinement state.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Default, serde::Serialize)]
+#[derive(
+    Debug,
+    Clone,
+    Copy,
+    PartialEq,
+    Eq,
+    PartialOrd,
+    Ord,
+    Default,
+    serde::Serialize,
+    serde::Deserialize,
+)]
 #[serde(rename_all = "kebab-case")]
 pub enum BusState {
     #[default]
@@ -177,7 +188,7 @@ pub struct Transition {
 
 /// What one node knows of its bus: the state, the counters and what its socket lost.
 /// `Copy`, fixed size: the control loop reads it every cycle.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
 pub struct BusHealth {
     pub state: BusState,
     /// The last error counters reported (TX, RX).
@@ -273,9 +284,106 @@ impl BusHealth {
     }
 }
 
+/// When the bus counts as faulty for the controller (the rig's `[bus.faults]`): the
+/// controller then raises its bus alarm and takes its alarm action (drop, or e-stop).
+#[derive(Debug, Clone, Copy, PartialEq, serde::Deserialize, serde::Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct BusFaultPolicy {
+    /// Bus-off is a fault (default: yes).
+    #[serde(default = "yes")]
+    pub bus_off: bool,
+    /// Error-passive (or worse) lasting longer than this is a fault, s (default 0.1:
+    /// 1000 cycles at 10 kHz — estimate: the papers give none; a bus whose error
+    /// counter stays above 128 loses frames every few cycles).
+    #[serde(default = "default_passive_s")]
+    pub passive_timeout_s: f64,
+}
+
+fn yes() -> bool {
+    true
+}
+
+fn default_passive_s() -> f64 {
+    0.1
+}
+
+impl Default for BusFaultPolicy {
+    fn default() -> Self {
+        BusFaultPolicy {
+            bus_off: true,
+            passive_timeout_s: default_passive_s(),
+        }
+    }
+}
+
+/// Why the bus counts as faulty.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum BusFault {
+    BusOff,
+    /// Error-passive for this long, s.
+    Passive {
+        for_s: f64,
+    },
+}
+
+impl std::fmt::Display for BusFault {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            BusFault::BusOff => f.write_str("bus-off"),
+            BusFault::Passive { for_s } => write!(f, "error-passive for {for_s:.3} s"),
+        }
+    }
+}
+
+impl BusFaultPolicy {
+    /// The fault `h` shows at `now` (time since the bus was opened), if any.
+    pub fn judge(&self, h: &BusHealth, now: Duration) -> Option<BusFault> {
+        if h.state == BusState::BusOff && self.bus_off {
+            return Some(BusFault::BusOff);
+        }
+        let p = h.passive_for(now).as_secs_f64();
+        (h.state >= BusState::ErrorPassive && p >= self.passive_timeout_s.max(0.0))
+            .then_some(BusFault::Passive { for_s: p })
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_policy_judges_bus_off_and_long_passive() {
+        let p = BusFaultPolicy::default();
+        let mut h = BusHealth::default();
+        assert_eq!(p.judge(&h, ms(10)), None);
+        h.on_error_frame(
+            &ErrorFrame {
+                class: CAN_ERR_CRTL,
+                controller: CAN_ERR_CRTL_TX_PASSIVE,
+                counters: None,
+            },
+            ms(100),
+        );
+        assert_eq!(p.judge(&h, ms(199)), None);
+        assert!(matches!(
+            p.judge(&h, ms(200)),
+            Some(BusFault::Passive { .. })
+        ));
+        h.on_error_frame(
+            &ErrorFrame::decode(CAN_ERR_FLAG | CAN_ERR_BUSOFF, &[]),
+            ms(210),
+        );
+        assert_eq!(p.judge(&h, ms(210)), Some(BusFault::BusOff));
+        let lax = BusFaultPolicy {
+            bus_off: false,
+            passive_timeout_s: 1.0,
+        };
+        assert_eq!(lax.judge(&h, ms(300)), None);
+        let toml: BusFaultPolicy = toml::from_str("passive_timeout_s = 0.02").unwrap();
+        assert_eq!((toml.bus_off, toml.passive_timeout_s), (true, 0.02));
+        assert!(toml::from_str::<BusFaultPolicy>("bus_of = false").is_err());
+    }
 
     fn ms(x: u64) -> Duration {
         Duration::from_millis(x)

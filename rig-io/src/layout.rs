@@ -576,7 +576,7 @@ pub const STATUS: MessageLayout = MessageLayout {
             false,
             1.0,
             "",
-            "latched alarms: 1 position 2 sensor fault 4 watchdog",
+            "latched alarms: 1 position 2 sensor fault 4 watchdog 8 bus fault",
         ),
         int("EnableMask", 11, 8, false, 1.0, "", "amplifier enable mask"),
         int(

@@ -55,6 +55,9 @@ pub struct BusProfile {
     /// The rig sends AmpStatus every this many cycles.
     #[serde(default = "default_amp_every")]
     pub amp_status_every: u32,
+    /// When the bus counts as faulty for the controller (`[bus.faults]`).
+    #[serde(default)]
+    pub faults: crate::bus_health::BusFaultPolicy,
 }
 
 fn default_nominal() -> f64 {
@@ -82,6 +85,7 @@ impl Default for BusProfile {
             channels: default_channels(),
             status_rate_hz: default_status(),
             amp_status_every: default_amp_every(),
+            faults: Default::default(),
         }
     }
 }

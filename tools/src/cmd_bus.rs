@@ -460,6 +460,7 @@ pub fn cmd_controller(a: &ControllerArgs) -> Result<(), String> {
             None => None,
         },
         lossless_record: a.record_lossless,
+        bus_faults: profile.faults,
     };
     let bus = open(&a.bus, CONTROLLER_NODE)?;
     let node = ControllerNode::new(bus, &ctrl, sc.as_ref(), opts)?;

@@ -83,7 +83,7 @@ const CONTROLLER_STATE_SCHEMA: &str = r#"{
     "cycle": {"type": "integer", "description": "sample counter"},
     "state": {"type": "string", "enum": ["landed", "levitating", "levitated", "spinning", "dropped", "coast-down", "e-stop"], "description": "as in drop records (rig_io::convert::state_name)"},
     "armed": {"type": "boolean"},
-    "alarms": {"type": "integer", "description": "latched alarms: bit 0 position, bit 1 sensor fault, bit 2 watchdog"},
+    "alarms": {"type": "integer", "description": "latched alarms: bit 0 position, bit 1 sensor fault, bit 2 watchdog, bit 3 bus fault"},
     "drive_enabled": {"type": "boolean"},
     "speed_setpoint_rad_s": {"type": "number"},
     "measured_speed_rad_s": {"type": "number", "description": "speed as the controller read it"},

@@ -32,7 +32,8 @@ pub struct CanBus {
     /// Frames on the bus that are not data frames (remote frames) and were skipped.
     pub skipped: u64,
     /// Per channel: its health, and the last `SO_RXQ_OVFL` count (cumulative).
-    health: [BusHealth; 2],
+    /// (Boxed: it keeps the bus small beside the other transports.)
+    health: Box<[BusHealth; 2]>,
     overflow_seen: [u32; 2],
     opened: Instant,
 }
@@ -166,7 +167,7 @@ impl CanBus {
             name,
             next: 0,
             skipped: 0,
-            health: [BusHealth::default(); 2],
+            health: Box::new([BusHealth::default(); 2]),
             overflow_seen: [0; 2],
             opened: Instant::now(),
         })

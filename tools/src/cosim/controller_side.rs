@@ -25,6 +25,7 @@ use amb_controller::{
     Command, ConfigError, Controller, ControllerConfig, OperatorCommand, Refusal, SensorSample,
     State,
 };
+use rig_io::bus_health::{BusFault, BusFaultPolicy, BusHealth};
 use rig_io::codec::{Decoder, Encoder, Frames, RxStats, Shape};
 use rig_io::convert::{self, OperatorRequest};
 use rig_io::message::{AlarmMsg, Message, OperatorCmdMsg, SensorMsg};
@@ -107,6 +108,12 @@ pub struct ControllerSummary {
     pub compute_ns: [u64; 3],
     /// What the drop recorder wrote.
     pub recorder: Option<RecorderSummary>,
+    /// The bus's error state and what this node's socket lost (SocketCAN only).
+    #[serde(default)]
+    pub bus_health: Option<BusHealth>,
+    /// Times the bus became faulty for the controller (bus-off, error-passive too long).
+    #[serde(default)]
+    pub bus_faults: u32,
 }
 
 /// Counters of the controller side.
@@ -148,6 +155,11 @@ pub struct ControllerSide {
     /// Last amplifier feedback: measured currents and enable mask.
     measured_a: [f64; 5],
     ended: Option<RunEnd>,
+    /// The bus as the link last reported it, the fault it showed, and how many times
+    /// it became faulty.
+    bus_health: Option<BusHealth>,
+    bus_fault: Option<BusFault>,
+    bus_faults: u32,
 }
 
 /// A clone steps exactly as the original does, but records nothing: the recorder (a
@@ -177,6 +189,9 @@ impl Clone for ControllerSide {
             truth: self.truth,
             measured_a: self.measured_a,
             ended: self.ended,
+            bus_health: self.bus_health,
+            bus_fault: self.bus_fault,
+            bus_faults: self.bus_faults,
         }
     }
 }
@@ -221,7 +236,46 @@ impl ControllerSide {
             truth: [(None, BearingTruth::default()); TRUTH_BEARINGS],
             measured_a: [0.0; 5],
             ended: None,
+            bus_health: None,
+            bus_fault: None,
+            bus_faults: 0,
         })
+    }
+
+    /// The link's report of its bus (`now`: since the bus was opened): judged by the
+    /// rig's `policy`, a fault raises the controller's bus alarm from the next step on
+    /// (its alarm action drops the rotor), and its end is reported; levitation waits
+    /// for the operator's reset. A line is written only when the fault starts or ends.
+    pub fn note_bus_health(
+        &mut self,
+        h: BusHealth,
+        policy: &BusFaultPolicy,
+        now: std::time::Duration,
+    ) {
+        let fault = policy.judge(&h, now);
+        let t = self.sample.time_s;
+        match (self.bus_fault.is_some(), fault) {
+            (false, Some(f)) => {
+                self.bus_faults += 1;
+                self.lines.push(format!(
+                    "{t:.4} s bus: {f} (TX errors {}, RX errors {}): bus alarm",
+                    h.tx_errors, h.rx_errors
+                ));
+            }
+            (true, None) => self.lines.push(format!(
+                "{t:.4} s bus: back, {} (the bus alarm stays latched until reset)",
+                h.state.name()
+            )),
+            _ => {}
+        }
+        self.bus_fault = fault;
+        self.bus_health = Some(h);
+        self.controller.set_bus_fault(fault.is_some());
+    }
+
+    /// The bus as the link last reported it.
+    pub fn bus_health(&self) -> Option<BusHealth> {
+        self.bus_health
     }
 
     pub fn controller(&self) -> &Controller {
@@ -530,6 +584,8 @@ impl ControllerSide {
             end,
             compute_ns: self.compute_ns(),
             recorder: self.finish_recorder(),
+            bus_health: self.bus_health,
+            bus_faults: self.bus_faults,
         }
     }
 

@@ -39,6 +39,8 @@ pub struct ControllerOptions {
     /// The recorder waits for its writer instead of dropping samples (the rig is in
     /// lockstep, so waiting costs only wall time).
     pub lossless_record: bool,
+    /// When the bus counts as faulty (the rig's `[bus.faults]`).
+    pub bus_faults: rig_io::bus_health::BusFaultPolicy,
 }
 
 impl Default for ControllerOptions {
@@ -51,6 +53,7 @@ impl Default for ControllerOptions {
             wait_rig_s: 60.0,
             record: None,
             lossless_record: false,
+            bus_faults: Default::default(),
         }
     }
 }
@@ -109,6 +112,11 @@ impl<B: Bus> ControllerNode<B> {
             Duration::from_millis(10)
         };
         let f = self.bus.recv(Some(wait)).map_err(|e| e.to_string())?;
+        // The bus's error state (SocketCAN): a fault raises the bus alarm.
+        if let Some(h) = self.bus.health() {
+            self.side
+                .note_bus_health(h, &self.opts.bus_faults, self.wall.elapsed());
+        }
         let Some(f) = f else {
             if !self.started {
                 if self.last_beat.elapsed() >= Duration::from_millis(10) {
