@@ -391,8 +391,10 @@ mod tests {
 
     #[test]
     fn error_frames_decode_as_linux_can_error_h_lays_them_out() {
-        // What `cansend vcan0 20000204#0010000000008000` (candump: an error frame with
-        // controller status RX passive and counters TX 0, RX 128) carries.
+        // What `cansend vcan0 20000204#0010000000000080` (an error frame with controller
+        // status RX passive and counters TX 0, RX 128) carries; the QEMU guest's vcan
+        // delivers such frames written from userspace to a socket whose error filter
+        // takes them (../shared/notes/vcan-vm.md).
         let f = ErrorFrame::decode(0x2000_0204, &[0, 0x10, 0, 0, 0, 0, 0, 128]);
         assert_eq!(f.class, CAN_ERR_CRTL | CAN_ERR_CNT);
         assert_eq!(f.controller, CAN_ERR_CRTL_RX_PASSIVE);
