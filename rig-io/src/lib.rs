@@ -10,6 +10,7 @@
 //! | [`convert`] | controller types ↔ wire messages; state, command and refusal codes |
 //! | [`load`] | bus load of the real CAN bus a configuration stands for |
 //! | [`dbc`] | the DBC file generated from the layout |
+//! | [`foreign`] | a rig's own DBC: parsed, its signals decoded and encoded (Intel / Motorola, floats, multiplexing, CAN FD) |
 //! | [`bus`] | the `Bus` trait every transport implements |
 //! | [`transport`] | SocketCAN (vcan or real), iceoryx2 shared memory, in-memory; opening by name |
 //! | [`candump`] | candump `-L` log files: write and parse |
@@ -23,6 +24,7 @@ pub mod convert;
 pub mod crc;
 pub mod dbc;
 pub mod faults;
+pub mod foreign;
 pub mod frame;
 pub mod layout;
 pub mod load;
