@@ -753,6 +753,7 @@ impl Dbc {
             dbc.apply(d)?;
         }
         dbc.finish()?;
+        dbc.warnings.sort_by_key(|w| w.line);
         Ok(dbc)
     }
 

@@ -12,6 +12,6 @@ pub mod signal;
 
 pub use dbc::{Dbc, DbcError, DbcErrorKind, DbcFileError, LookupError, Message, Mux, Signal};
 pub use signal::{
-    BitField, ByteOrder, Fit, MessageRef, MuxCondition, SignalCodec, SignalError, SignalRef,
-    ValueType,
+    BitField, ByteOrder, FieldError, Fit, MessageRef, MuxCondition, SignalCodec, SignalError,
+    SignalRef, ValueType,
 };
