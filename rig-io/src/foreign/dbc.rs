@@ -453,8 +453,6 @@ fn is_keyword(t: &Tok) -> bool {
 struct Cursor<'a> {
     toks: Vec<Tok<'a>>,
     i: usize,
-    /// Line of the last token taken (for "found end of line" errors).
-    last_line: usize,
 }
 
 impl<'a> Cursor<'a> {
@@ -464,9 +462,8 @@ impl<'a> Cursor<'a> {
 
     fn next(&mut self) -> Option<Tok<'a>> {
         let t = self.toks.get(self.i).cloned();
-        if let Some(t) = &t {
+        if t.is_some() {
             self.i += 1;
-            self.last_line = t.line;
         }
         t
     }
@@ -660,7 +657,6 @@ impl Dbc {
         let mut c = Cursor {
             toks: tokenize(text)?,
             i: 0,
-            last_line: 1,
         };
         let mut dbc = Dbc::default();
         let mut deferred: Vec<Deferred> = Vec::new();
