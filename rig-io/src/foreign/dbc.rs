@@ -1591,6 +1591,23 @@ CM_ BO_ 100 \"one\nmessage\";\nVAL_ 100 T 0 \"off\" 1 \"on\" ;\n";
     }
 
     #[test]
+    fn cycle_times_and_frame_formats() {
+        let t = "BO_ 1 A: 8 X\nBO_ 2 B: 8 X\nBO_ 3 C: 8 X\nBO_ 2147483652 D: 8 X\n\
+BA_DEF_ BO_ \"GenMsgCycleTime\" FLOAT 0 1000;\nBA_DEF_DEF_ \"GenMsgCycleTime\" 20;\n\
+BA_ \"GenMsgCycleTime\" BO_ 2 0;\nBA_ \"GenMsgCycleTime\" BO_ 3 0.5;\n\
+BA_ \"VFrameFormat\" BO_ 2 \"StandardCAN_FD\";\nBA_ \"VFrameFormat\" BO_ 2147483652 15;\n";
+        let d = Dbc::parse(t).unwrap();
+        let c: Vec<Option<f64>> = d.messages.iter().map(|m| m.cycle_time_s).collect();
+        // the default applies; 0 is an event message; FLOAT ms → s
+        assert_eq!(c, [Some(0.02), None, Some(0.0005), Some(0.02)]);
+        let fd: Vec<bool> = d.messages.iter().map(|m| m.fd).collect();
+        // a string value, and 15 without a VFrameFormat definition (warned)
+        assert_eq!(fd, [false, true, false, true]);
+        assert_eq!(d.message_by_id(4, true).map(|m| m.name.as_str()), Some("D"));
+        assert_eq!(d.warnings.len(), 2, "{:?}", d.warnings);
+    }
+
+    #[test]
     fn overlap_is_a_warning() {
         let t = "BO_ 1 M: 8 A\n SG_ S : 0|16@1+ (1,0) [0|0] \"\" B\n SG_ T : 15|8@1+ (1,0) [0|0] \"\" B\n";
         let d = Dbc::parse(t).unwrap();
