@@ -10,6 +10,7 @@
 //! | [`convert`] | controller types ↔ wire messages; state, command and refusal codes |
 //! | [`load`] | bus load of the real CAN bus a configuration stands for |
 //! | [`dbc`] | the DBC file generated from the layout |
+//! | [`foreign`] | a rig's own DBC: parsed, its signals decoded and encoded (Intel / Motorola, floats, multiplexing, CAN FD) |
 //! | [`bus`] | the `Bus` trait every transport implements |
 //! | [`bus_health`] | a CAN bus's error state from error frames and counters; what a socket lost (TX queue full, RX overruns) |
 //! | [`transport`] | SocketCAN (vcan or real), iceoryx2 shared memory, in-memory; opening by name |
@@ -25,6 +26,7 @@ pub mod convert;
 pub mod crc;
 pub mod dbc;
 pub mod faults;
+pub mod foreign;
 pub mod frame;
 pub mod layout;
 pub mod load;
