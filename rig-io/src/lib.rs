@@ -11,19 +11,23 @@
 //! | [`load`] | bus load of the real CAN bus a configuration stands for |
 //! | [`link_check`] | a SocketCAN interface as iproute2 reports it, graded against the `[bus]` profile and its load (`amb bus check`) |
 //! | [`dbc`] | the DBC file generated from the layout |
+//! | [`foreign`] | a rig's own DBC: parsed, its signals decoded and encoded (Intel / Motorola, floats, multiplexing, CAN FD) |
 //! | [`bus`] | the `Bus` trait every transport implements |
+//! | [`bus_health`] | a CAN bus's error state from error frames and counters; what a socket lost (TX queue full, RX overruns) |
 //! | [`transport`] | SocketCAN (vcan or real), iceoryx2 shared memory, in-memory; opening by name |
 //! | [`candump`] | candump `-L` log files: write and parse |
 //! | [`faults`] | seeded, bounded fault injection around any bus |
 //! | [`recorder`] | the drop recorder: lock-free hand-off, trigger / pretrigger window |
 
 pub mod bus;
+pub mod bus_health;
 pub mod candump;
 pub mod codec;
 pub mod convert;
 pub mod crc;
 pub mod dbc;
 pub mod faults;
+pub mod foreign;
 pub mod frame;
 pub mod layout;
 pub mod link_check;

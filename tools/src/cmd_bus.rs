@@ -363,6 +363,12 @@ impl rig_io::Bus for NodeBus {
             NodeBus::Faulty(b) => b.transport_loss(),
         }
     }
+    fn health(&self) -> Option<rig_io::bus_health::BusHealth> {
+        match self {
+            NodeBus::Plain(b) => b.health(),
+            NodeBus::Faulty(b) => b.health(),
+        }
+    }
 }
 
 fn open(b: &BusArgs, node: u8) -> Result<NodeBus, String> {
@@ -572,6 +578,7 @@ pub fn cmd_controller(a: &ControllerArgs) -> Result<(), CommandError> {
             None => None,
         },
         lossless_record: a.record_lossless,
+        bus_faults: profile.faults,
     };
     let bus = open(&a.bus, CONTROLLER_NODE)?;
     let node = ControllerNode::new(bus, &ctrl, sc.as_ref(), opts)?;
