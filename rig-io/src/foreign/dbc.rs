@@ -309,6 +309,17 @@ struct Tok<'a> {
     at_column_0: bool,
 }
 
+/// `expected` was wanted on `line`; `found` came instead (`None`: the line ended).
+fn unexpected(line: usize, found: Option<&Tok>, expected: &'static str) -> DbcError {
+    err(
+        found.map_or(line, |t| t.line),
+        DbcErrorKind::Expected {
+            expected,
+            found: found.map_or_else(|| "the end of the line".into(), Tok::describe),
+        },
+    )
+}
+
 impl Tok<'_> {
     fn describe(&self) -> String {
         match &self.kind {
@@ -483,20 +494,7 @@ impl<'a> Cursor<'a> {
                 kind: Kind::Word(w),
                 ..
             }) => Ok(w),
-            Some(t) => Err(err(
-                t.line,
-                DbcErrorKind::Expected {
-                    expected,
-                    found: t.describe(),
-                },
-            )),
-            None => Err(err(
-                line,
-                DbcErrorKind::Expected {
-                    expected,
-                    found: "the end of the line".into(),
-                },
-            )),
+            other => Err(unexpected(line, other.as_ref(), expected)),
         }
     }
 
@@ -511,20 +509,7 @@ impl<'a> Cursor<'a> {
                 kind: Kind::Punct(p),
                 ..
             }) if p == c => Ok(()),
-            Some(t) => Err(err(
-                t.line,
-                DbcErrorKind::Expected {
-                    expected,
-                    found: t.describe(),
-                },
-            )),
-            None => Err(err(
-                line,
-                DbcErrorKind::Expected {
-                    expected,
-                    found: "the end of the line".into(),
-                },
-            )),
+            other => Err(unexpected(line, other.as_ref(), expected)),
         }
     }
 

@@ -41,12 +41,7 @@ pub fn campaign_sha256(c: &Campaign) -> Result<String, ProvenanceError> {
     part("campaign", &read(&c.path)?);
     part("rig", &read(&c.rig_path)?);
     part("scenario", &read(&c.scenario_path)?);
-    let mut files: Vec<PathBuf> = std::fs::read_dir(super::runner::materials_dir(c))
-        .map(|d| d.flatten().map(|e| e.path()).collect())
-        .unwrap_or_default();
-    files.retain(|p| p.extension().is_some_and(|x| x == "toml"));
-    files.sort();
-    for p in &files {
+    for p in &super::runner::material_files(c) {
         let name = p
             .file_name()
             .map(|n| n.to_string_lossy().into_owned())

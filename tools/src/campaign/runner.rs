@@ -418,12 +418,7 @@ pub fn inputs_digest(c: &Campaign, rig_text: &str, sc_text: &str) -> Result<Stri
         "record",
         format!("{:?} {:?}", f.record_rate_hz, f.pretrigger_s).as_bytes(),
     );
-    let mut files: Vec<PathBuf> = std::fs::read_dir(materials_dir(c))
-        .map(|d| d.flatten().map(|e| e.path()).collect())
-        .unwrap_or_default();
-    files.retain(|p| p.extension().is_some_and(|x| x == "toml"));
-    files.sort();
-    for p in files {
+    for p in material_files(c) {
         let b = std::fs::read(&p).map_err(|source| InputsError {
             path: p.clone(),
             source,
@@ -469,12 +464,23 @@ fn finished(o: &RunOptions, run: &RunPlan, inputs: &str) -> Option<Outcome> {
 }
 
 /// Where the campaign's rig finds the material files it names (`<rig dir>/../materials`).
-pub(super) fn materials_dir(c: &Campaign) -> PathBuf {
+fn materials_dir(c: &Campaign) -> PathBuf {
     c.rig_path
         .parent()
         .unwrap_or(Path::new("."))
         .join("..")
         .join("materials")
+}
+
+/// The material files a campaign's runs may name (`*.toml` in [`materials_dir`]), in
+/// name order: what the digests of a run's inputs and of the campaign cover.
+pub(super) fn material_files(c: &Campaign) -> Vec<PathBuf> {
+    let mut files: Vec<PathBuf> = std::fs::read_dir(materials_dir(c))
+        .map(|d| d.flatten().map(|e| e.path()).collect())
+        .unwrap_or_default();
+    files.retain(|p| p.extension().is_some_and(|x| x == "toml"));
+    files.sort();
+    files
 }
 
 /// The elastomer material files beside the rig's folder (`<rig dir>/../materials`),
