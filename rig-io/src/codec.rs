@@ -9,9 +9,11 @@
 //! sequence can make it panic (fuzzed: `fuzz/fuzz_targets/decode.rs`).
 
 use crate::crc;
+use crate::foreign::mapping::{Mapped, MappedError, MappedRx, MappedTx, Mapping};
 use crate::frame::{Frame, MAX_DATA};
 use crate::layout::{self, MessageLayout, CLASSIC_HEADER, CLASSIC_PART, FD_HEADER};
 use crate::message::{kind_of, Message, KINDS};
+use std::sync::Arc;
 
 /// Payload bytes of an operator command (kept per node for repetition checks).
 const OPERATOR_PAYLOAD: usize = layout::OPERATOR_COMMAND.payload_len;
@@ -40,6 +42,8 @@ pub struct Encoder {
     counters: [u8; KINDS],
     /// Values saturated to their signal's range so far.
     pub saturated: u64,
+    /// A rig's own layout for the sample, the command and the amplifier status.
+    mapped: Option<(Arc<Mapping>, MappedTx)>,
 }
 
 impl Encoder {
@@ -48,16 +52,41 @@ impl Encoder {
             shape,
             counters: [0; KINDS],
             saturated: 0,
+            mapped: None,
         }
+    }
+
+    /// Samples, commands and amplifier status in a rig's own layout (`None`: ours);
+    /// everything else, and the co-simulation's end-of-run command and rig-stopped
+    /// status, in ours (see [`crate::foreign::mapping`]).
+    pub fn with_mapping(mut self, mapping: Option<Arc<Mapping>>) -> Encoder {
+        self.mapped = mapping.map(|m| (m, MappedTx::new()));
+        self
     }
 
     pub fn shape(&self) -> Shape {
         self.shape
     }
 
-    /// The frames of `msg` (one FD frame or its classic parts) into `out` (cleared).
+    /// The frames of `msg` (one FD frame or its classic parts, or the frames of a
+    /// rig's own layout) into `out` (cleared).
     pub fn encode(&mut self, msg: &Message, out: &mut Frames) {
         out.clear();
+        if let Some((map, tx)) = &mut self.mapped {
+            let m = match msg {
+                Message::Sensor(m) => Some(Mapped::Sensor(*m)),
+                Message::Command(m) if !m.run_end => Some(Mapped::Command(*m)),
+                Message::AmpStatus(m) if !m.rig_stopped => Some(Mapped::Status(*m)),
+                _ => None,
+            };
+            if let Some(m) = m {
+                let before = tx.stats.saturated;
+                if tx.encode(map, &m, out) {
+                    self.saturated += tx.stats.saturated - before;
+                    return;
+                }
+            }
+        }
         let l = msg.layout();
         let kind = msg.kind();
         let mut payload = [0u8; MAX_DATA];
@@ -136,6 +165,9 @@ pub struct RxStats {
     pub wrong_shape: u64,
     /// Classic messages dropped because a part was missing or out of order.
     pub incomplete: u64,
+    /// A rig's own layout: sensor values out of range or changing too fast (passed
+    /// on as invalid).
+    pub implausible: u64,
 }
 
 impl RxStats {
@@ -161,6 +193,7 @@ pub struct Decoder {
     last_operator: [Option<(u8, [u8; OPERATOR_PAYLOAD])>; 256],
     assembly: [Option<Assembly>; KINDS],
     pub stats: RxStats,
+    mapped: Option<(Arc<Mapping>, MappedRx)>,
 }
 
 impl Decoder {
@@ -171,7 +204,28 @@ impl Decoder {
             last_operator: [None; 256],
             assembly: [None; KINDS],
             stats: RxStats::default(),
+            mapped: None,
         }
+    }
+
+    /// Read a rig's own layout too (see [`Encoder::with_mapping`]).
+    pub fn with_mapping(mut self, mapping: Option<Arc<Mapping>>) -> Decoder {
+        self.mapped = mapping.map(|m| (m, MappedRx::new()));
+        self
+    }
+
+    /// The receiver's cycle, for a rig layout's short counters (see
+    /// [`MappedRx::set_reference`]); nothing without a mapping.
+    #[inline]
+    pub fn set_cycle_reference(&mut self, cycle: u32) {
+        if let Some((_, rx)) = &mut self.mapped {
+            rx.set_reference(cycle);
+        }
+    }
+
+    /// Whether `f` is a frame of the rig's own layout.
+    pub fn is_mapped(&self, f: &Frame) -> bool {
+        self.mapped.as_ref().is_some_and(|(m, _)| m.is_foreign(f))
     }
 
     pub fn shape(&self) -> Shape {
@@ -183,6 +237,9 @@ impl Decoder {
         self.last = [None; KINDS];
         self.last_operator = [None; 256];
         self.assembly = [None; KINDS];
+        if let Some((_, rx)) = &mut self.mapped {
+            rx.reset();
+        }
     }
 
     /// Check one frame. `Ok(Some)` a complete message, `Ok(None)` a classic part of a
@@ -203,6 +260,25 @@ impl Decoder {
     }
 
     fn decode_inner(&mut self, f: &Frame) -> Result<Option<Message>, DecodeError> {
+        if let Some((map, rx)) = &mut self.mapped {
+            if map.is_foreign(f) {
+                let (lost, implausible) = (rx.stats.lost, rx.stats.implausible);
+                let r = rx.decode(map, f);
+                self.stats.lost += rx.stats.lost - lost;
+                self.stats.implausible += rx.stats.implausible - implausible;
+                return match r {
+                    Ok(Some(Mapped::Sensor(m))) => Ok(Some(Message::Sensor(m))),
+                    Ok(Some(Mapped::Command(m))) => Ok(Some(Message::Command(m))),
+                    Ok(Some(Mapped::Status(m))) => Ok(Some(Message::AmpStatus(m))),
+                    Ok(None) => Ok(None),
+                    Err(MappedError::Length { id, got, want }) => {
+                        Err(DecodeError::Length { id, got, want })
+                    }
+                    Err(MappedError::Crc(id)) => Err(DecodeError::Crc(id)),
+                    Err(MappedError::Repeated(id)) => Err(DecodeError::Repeated(id)),
+                };
+            }
+        }
         if f.extended {
             return Err(DecodeError::UnknownId(f.id));
         }

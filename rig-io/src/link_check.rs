@@ -879,7 +879,7 @@ pub fn check(
             nominal_bitrate: nominal,
             data_bitrate: data,
             channels: n,
-            ..*profile
+            ..profile.clone()
         };
         match load::report(&p, loop_rate_hz) {
             Ok(rep) => {

@@ -34,7 +34,7 @@ pub fn fd_frame_bits(n: usize) -> (f64, f64) {
 }
 
 /// The real bus: shape, bit rates, channels.
-#[derive(Debug, Clone, Copy, PartialEq, serde::Deserialize)]
+#[derive(Debug, Clone, PartialEq, serde::Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct BusProfile {
     #[serde(default)]
@@ -58,6 +58,10 @@ pub struct BusProfile {
     /// When the bus counts as faulty for the controller (`[bus.faults]`).
     #[serde(default)]
     pub faults: crate::bus_health::BusFaultPolicy,
+    /// A rig's own frame layout: a mapping file (`configs/can/mappings/*.toml`,
+    /// relative to the rig file) naming its DBC; absent: amb-hil's protocol.
+    #[serde(default)]
+    pub mapping: Option<std::path::PathBuf>,
 }
 
 fn default_nominal() -> f64 {
@@ -86,6 +90,7 @@ impl Default for BusProfile {
             status_rate_hz: default_status(),
             amp_status_every: default_amp_every(),
             faults: Default::default(),
+            mapping: None,
         }
     }
 }
@@ -256,7 +261,7 @@ fn compute(p: &BusProfile, loop_rate_hz: f64) -> Result<Computed, LoadError> {
         });
     }
     let rep = LoadReport {
-        profile: *p,
+        profile: p.clone(),
         loop_rate_hz,
         lines,
         channel_load,

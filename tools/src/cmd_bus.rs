@@ -302,6 +302,17 @@ pub fn bus_profile(rig: &RigConfig, file: &str) -> Result<BusProfile, String> {
         })
 }
 
+/// The rig's own frame layout (`[bus] mapping`), resolved against its DBC.
+fn rig_mapping(
+    profile: &BusProfile,
+    rig: &Path,
+    loop_rate_hz: f64,
+    file: &str,
+) -> Result<Option<std::sync::Arc<rig_io::foreign::mapping::Mapping>>, String> {
+    crate::cosim::setup::load_mapping(profile, rig, loop_rate_hz)
+        .map_err(|e| format!("{file}: bus.mapping: {e}"))
+}
+
 /// Refuse a rig whose real bus (with the frame shape asked for) cannot carry its loop.
 fn check_load(
     rig: &RigConfig,
@@ -445,6 +456,7 @@ pub fn cmd_plant(a: &PlantArgs) -> Result<(), String> {
         out: a.out.clone(),
         log_rate_hz: a.rate,
         truth: !a.no_truth,
+        mapping: rig_mapping(&profile, &a.rig, ctrl.loop_rate_hz, &file)?,
     };
     if opts.duration_s.is_nan() || opts.duration_s <= 0.0 {
         return Err("--duration must be positive".into());
@@ -579,6 +591,7 @@ pub fn cmd_controller(a: &ControllerArgs) -> Result<(), CommandError> {
         },
         lossless_record: a.record_lossless,
         bus_faults: profile.faults,
+        mapping: rig_mapping(&profile, &a.rig, ctrl.loop_rate_hz, &file)?,
     };
     let bus = open(&a.bus, CONTROLLER_NODE)?;
     let node = ControllerNode::new(bus, &ctrl, sc.as_ref(), opts)?;

@@ -278,7 +278,8 @@ fn run_in_process(
     )
     .map_err(|e| format!("recorder: {e}"))?;
     let link = LinkConfig {
-        bus: setup.bus,
+        bus: setup.bus.clone(),
+        mapping: setup.mapping.clone(),
         truth: true,
         record: Some(record),
         ..LinkConfig::default()

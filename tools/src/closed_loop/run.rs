@@ -104,6 +104,8 @@ pub fn scenario_speeds_rad_s(scenario: &Scenario) -> Vec<f64> {
 pub struct LinkConfig {
     /// The frames as this bus would carry them (shape, status and amplifier rates).
     pub bus: BusProfile,
+    /// The rig's own frame layout for samples, commands and amplifier status.
+    pub mapping: Option<std::sync::Arc<rig_io::foreign::mapping::Mapping>>,
     /// Send the backup bearings' truth with every sample (for the drop recorder).
     pub truth: bool,
     /// The amplifiers' command timeout, s (never reached in-process: every command
@@ -117,6 +119,7 @@ impl Default for LinkConfig {
     fn default() -> Self {
         LinkConfig {
             bus: BusProfile::default(),
+            mapping: None,
             truth: false,
             amp_timeout_s: 0.005,
             record: None,
@@ -208,6 +211,7 @@ impl ClosedLoop {
                 amp_timeout_s: link.amp_timeout_s,
                 amp_status_every: link.bus.amp_status_every,
                 truth: link.truth,
+                mapping: link.mapping.clone(),
             },
         )?;
         let controller = ControllerSide::new(
@@ -219,6 +223,7 @@ impl ClosedLoop {
                 record: link.record,
                 // Paced by the simulation: the recorder's writer is waited for.
                 lossless_record: true,
+                mapping: link.mapping.clone(),
                 ..ControllerSideConfig::default()
             },
         )?;

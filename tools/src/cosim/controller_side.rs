@@ -49,6 +49,8 @@ pub struct ControllerSideConfig {
     /// Wait for the recorder's writer instead of dropping a sample when its ring is
     /// full: for runs paced by the simulation, not by a clock (in-process, lockstep).
     pub lossless_record: bool,
+    /// The rig's own frame layout (see [`rig_io::foreign::mapping`]).
+    pub mapping: Option<std::sync::Arc<rig_io::foreign::mapping::Mapping>>,
 }
 
 impl Default for ControllerSideConfig {
@@ -59,6 +61,7 @@ impl Default for ControllerSideConfig {
             status_rate_hz: 200.0,
             record: None,
             lossless_record: false,
+            mapping: None,
         }
     }
 }
@@ -216,8 +219,8 @@ impl ControllerSide {
         Ok(ControllerSide {
             controller,
             script: scenario.map(|s| Script::new(s, ctrl.loop_rate_hz)),
-            enc: Encoder::new(cfg.shape),
-            dec: Decoder::new(cfg.shape),
+            enc: Encoder::new(cfg.shape).with_mapping(cfg.mapping.clone()),
+            dec: Decoder::new(cfg.shape).with_mapping(cfg.mapping.clone()),
             frames: Frames::new(),
             operator_node: cfg.operator_node,
             cycles: CycleExtender::default(),

@@ -21,7 +21,7 @@ use rig_io::message::Message;
 use rig_io::Frame;
 
 /// How the plant side is set up.
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone)]
 pub struct PlantSideConfig {
     pub shape: Shape,
     pub loop_rate_hz: f64,
@@ -32,6 +32,8 @@ pub struct PlantSideConfig {
     /// Send the backup bearings' truth (`PlantTruth`) with every sample, for the
     /// controller's drop recorder.
     pub truth: bool,
+    /// The rig's own frame layout (see [`rig_io::foreign::mapping`]).
+    pub mapping: Option<std::sync::Arc<rig_io::foreign::mapping::Mapping>>,
 }
 
 /// A bad plant-side setting.
@@ -155,8 +157,8 @@ impl PlantSide {
             plant,
             input,
             wiring,
-            enc: Encoder::new(cfg.shape),
-            dec: Decoder::new(cfg.shape),
+            enc: Encoder::new(cfg.shape).with_mapping(cfg.mapping.clone()),
+            dec: Decoder::new(cfg.shape).with_mapping(cfg.mapping.clone()),
             frames: Frames::new(),
             digest: Digest::default(),
             dt: 1.0 / cfg.loop_rate_hz,
@@ -289,8 +291,11 @@ impl PlantSide {
 
     /// A frame that arrived: `Some` when it was a command and was applied.
     pub fn receive(&mut self, f: &Frame, accept: Accept) -> Option<Applied> {
+        // A rig layout's short counters are read as the cycle nearest this one.
+        self.dec.set_cycle_reference(self.cycle);
         let r = self.dec.decode(f);
-        let is_command = layout_of(f.id).is_some_and(|l| l.fd_id == rig_io::layout::COMMAND.fd_id);
+        let is_command = layout_of(f.id).is_some_and(|l| l.fd_id == rig_io::layout::COMMAND.fd_id)
+            || self.dec.is_mapped(f);
         if is_command && r.is_ok() {
             self.digest.frame(f);
         }

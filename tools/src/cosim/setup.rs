@@ -11,11 +11,13 @@ use super::scenario::Scenario;
 use super::wiring::{Wiring, WiringError};
 use amb_controller::{ConfigError as CtrlConfigError, ControllerConfig};
 use plant_model::{InitialCondition, Plant, RigConfig};
+use rig_io::foreign::mapping::{Mapping, MappingError};
 use rig_io::load::BusProfile;
 use rig_io::recorder::mcap_out::{RecordCompression, RecordEncoding, RecordInfo};
 use rig_io::recorder::run::RecorderConfig;
 use rig_io::recorder::window::WindowConfig;
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
 
 use amb_units::RAD_S_PER_RPM as RPM;
 
@@ -39,6 +41,8 @@ pub enum SetupError {
         key: String,
         message: String,
     },
+    #[error("{file}: bus.mapping: {0}", file = .1)]
+    Mapping(rig_io::foreign::mapping::MappingError, String),
     #[error("{file}: plant and controller disagree: {0}", file = .1)]
     Wiring(WiringError, String),
     #[error("scenario `{scenario}` is written for rig `{wanted}`, not `{rig}`")]
@@ -64,6 +68,8 @@ pub struct RigSetup {
     pub rig: RigConfig,
     pub controller: ControllerConfig,
     pub bus: BusProfile,
+    /// The rig's own frame layout (`[bus] mapping`), resolved once.
+    pub mapping: Option<Arc<Mapping>>,
     pub wiring: Wiring,
 }
 
@@ -83,6 +89,8 @@ impl RigSetup {
         let file = path.display().to_string();
         let controller = controller_config(&rig, &file)?;
         let bus = bus_profile(&rig, &file)?;
+        let mapping = load_mapping(&bus, path, controller.loop_rate_hz)
+            .map_err(|e| SetupError::Mapping(e, file.clone()))?;
         let wiring = Wiring::new(&rig, &controller).map_err(|e| SetupError::Wiring(e, file))?;
         Ok(RigSetup {
             path: path.to_path_buf(),
@@ -90,6 +98,7 @@ impl RigSetup {
             rig,
             controller,
             bus,
+            mapping,
             wiring,
         })
     }
@@ -127,6 +136,20 @@ pub fn controller_config(rig: &RigConfig, file: &str) -> Result<ControllerConfig
     section(v, "controller").map_err(|(key, message)| {
         SetupError::Controller(CtrlConfigError { key, message }, file.to_string())
     })
+}
+
+/// The rig's own frame layout named by `[bus] mapping` (relative to the rig file at
+/// `rig_path`), resolved for a loop at `loop_rate_hz` on the profile's bus shape.
+pub fn load_mapping(
+    bus: &BusProfile,
+    rig_path: &Path,
+    loop_rate_hz: f64,
+) -> Result<Option<Arc<Mapping>>, MappingError> {
+    let Some(m) = &bus.mapping else {
+        return Ok(None);
+    };
+    let path = rig_path.parent().unwrap_or(Path::new(".")).join(m);
+    Mapping::load(&path, bus.shape, loop_rate_hz).map(|m| Some(Arc::new(m)))
 }
 
 /// The rig's `[bus]` profile (the default two-channel CAN FD bus when absent).

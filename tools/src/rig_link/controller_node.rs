@@ -41,6 +41,8 @@ pub struct ControllerOptions {
     pub lossless_record: bool,
     /// When the bus counts as faulty (the rig's `[bus.faults]`).
     pub bus_faults: rig_io::bus_health::BusFaultPolicy,
+    /// The rig's own frame layout (`[bus] mapping`).
+    pub mapping: Option<std::sync::Arc<rig_io::foreign::mapping::Mapping>>,
 }
 
 impl Default for ControllerOptions {
@@ -54,6 +56,7 @@ impl Default for ControllerOptions {
             record: None,
             lossless_record: false,
             bus_faults: Default::default(),
+            mapping: None,
         }
     }
 }
@@ -86,6 +89,7 @@ impl<B: Bus> ControllerNode<B> {
                 status_rate_hz: opts.status_rate_hz,
                 record: opts.record.clone(),
                 lossless_record: opts.lossless_record,
+                mapping: opts.mapping.clone(),
             },
         )
         .map_err(|e| e.to_string())?;

@@ -72,6 +72,8 @@ pub struct PlantOptions {
     /// Send the backup bearings' truth (`PlantTruth`) with every sample, for the
     /// controller's drop recorder.
     pub truth: bool,
+    /// The rig's own frame layout (`[bus] mapping`).
+    pub mapping: Option<std::sync::Arc<rig_io::foreign::mapping::Mapping>>,
 }
 
 impl Default for PlantOptions {
@@ -88,6 +90,7 @@ impl Default for PlantOptions {
             out: None,
             log_rate_hz: 2000.0,
             truth: true,
+            mapping: None,
         }
     }
 }
@@ -158,6 +161,7 @@ impl<B: Bus> PlantNode<B> {
                 amp_timeout_s: opts.amp_timeout_s,
                 amp_status_every: opts.amp_status_every,
                 truth: opts.truth,
+                mapping: opts.mapping.clone(),
             },
         )
         .map_err(|e| match e {
