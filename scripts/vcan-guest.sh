@@ -39,7 +39,8 @@
 #                   with /work as cwd and /work/out already created; `set -e` is up to
 #                   the script. Any process it leaves running is killed when it exits.
 #
-# In the guest: busybox (all applets in /bin), iproute2's ip, candump, canplayer,
+# In the guest: busybox (all applets in /bin), iproute2's ip and tc (with the tbf
+# qdisc module, to make a slow bus whose transmit queue fills), candump, canplayer,
 # cansend, cangen; proc, sys, devtmpfs on /dev, tmpfs on /tmp, /dev/shm and /run;
 # lo up; no other network; /dev/vda is the result disk (leave it alone).
 # PATH=/bin:/sbin, HOME=/tmp. Debian's busybox ash runs its applets before searching
@@ -77,7 +78,7 @@ set -euo pipefail
 
 PROG=vcan-guest
 # Bump when the layout of the base initramfs changes, so that old caches are not used.
-BASE_FORMAT=2
+BASE_FORMAT=3
 
 die() { echo "$PROG: $*" >&2; exit 2; }
 note() { echo "$PROG: $*" >&2; }
@@ -177,6 +178,11 @@ for c in /usr/sbin/ip /sbin/ip /usr/bin/ip /bin/ip; do
   if [ -x "$c" ] && [ "$(readlink -f "$c")" != "$(readlink -f "$BUSYBOX")" ]; then IP=$c; break; fi
 done
 [ -n "$IP" ] || die "iproute2's ip not found"
+TC=""
+for c in /usr/sbin/tc /sbin/tc /usr/bin/tc /bin/tc; do
+  if [ -x "$c" ] && [ "$(readlink -f "$c")" != "$(readlink -f "$BUSYBOX")" ]; then TC=$c; break; fi
+done
+[ -n "$TC" ] || die "iproute2's tc not found"
 CAN_UTILS=()
 for t in candump canplayer cansend cangen; do
   c=$(command -v "$t") || die "$t not found (can-utils)"
@@ -260,13 +266,13 @@ pack() {
 # busybox, iproute2's ip, can-utils, their libraries and the CAN modules; cached per
 # kernel version and keyed by the identity of every host file that goes into it.
 MODULES=()
-mods=$(module_load_order can can-raw can-dev vcan)
+mods=$(module_load_order can can-raw can-dev vcan sch_tbf)
 mapfile -t MODULES <<<"$mods"
 # virtio-blk for the result disk (see "results" below); optional in the guest.
 DISK_MODULES=()
 mods=$(module_load_order virtio_pci virtio_blk)
 mapfile -t DISK_MODULES <<<"$mods"
-base_sources=("$BUSYBOX" "$IP" "${CAN_UTILS[@]}")
+base_sources=("$BUSYBOX" "$IP" "$TC" "${CAN_UTILS[@]}")
 key_input=$(
   echo "format $BASE_FORMAT kernel $KVER"
   for f in "${base_sources[@]}"; do stat -L -c '%n %s %Y' "$f"; done
@@ -305,6 +311,8 @@ if [ ! -s "$BASE" ] || [ ! -s "$BASE_SIZE" ] || [ ! -s "$BASE_LIST" ]; then
   mknod -m 600 "$R/dev/console" c 5 1 2>/dev/null || true
   cp -L "$IP" "$R/bin/ip"
   copy_libs "$IP" "$R"
+  cp -L "$TC" "$R/bin/tc"
+  copy_libs "$TC" "$R"
   for c in "${CAN_UTILS[@]}"; do
     cp -L "$c" "$R/bin/$(basename "$c")"
     copy_libs "$c" "$R"

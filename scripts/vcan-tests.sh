@@ -13,7 +13,17 @@
 #   4. `amb bus bench` on vcan0 (lockstep cycles per second; a benchmark, not a test);
 #   5. the quickstart campaign with `--bus vcan0`;
 #   6. `amb bus check` of vcan0+vcan1 (up), then with vcan1 down (and the controller's
-#      start check refusing it).
+#      start check refusing it);
+#   7. bus faults written as error frames with cansend (vcan passes CAN_ERR_FLAG frames
+#      from userspace to every socket with an error filter): error-passive for 0.5 s,
+#      back to error-active, bus-off, restarted; the levitated controller's reaction,
+#      its lines and its drop record;
+#   8. a flooded transmit queue: vcan1 made a 1 Mbit/s bus (tc tbf) and flooded by
+#      cangen, while the plant runs in real time and the controller answers every
+#      sample; the controller counts its TX-queue-full writes;
+#   9. the expander on a vendor's own layout (configs/can/mappings/expander-acme.toml):
+#      plant and controller levitate and drop it in lockstep, `amb bus dump` logs the
+#      frames (the host decodes them with cantools and the vendor's DBC).
 # Results land in OUT (default target/vcan-out); tools/tests/vcan_guest.rs asserts on
 # them. On a host whose kernel has vcan, run the same tests natively instead:
 #   sudo modprobe vcan; sudo ip link add vcan0 type vcan; sudo ip link add vcan1 type vcan
@@ -107,5 +117,83 @@ echo "rc=$?" >> out/bus-check-down.err
 amb controller $RIG --bus vcan0+vcan1 --wait-rig 1 > out/ctrl-down.json 2> out/ctrl-down.err
 echo "rc=$?" >> out/ctrl-down.err
 ip link set vcan1 up
+# 7. Bus faults as error frames (linux/can/error.h): class CRTL|CNT 0x20000204 with
+#    TX passive (data[1] 0x20) and TX errors 130 (data[6] 0x82); the same class with
+#    error-active (0x40) and counters 0; BUSOFF 0x20000040; RESTARTED|CRTL|CNT.
+cat > /tmp/hold-long.toml <<EOF
+[scenario]
+name = "hold-long"
+rig = "expander"
+duration_s = 600.0
+seed = 5
+on_refusal = "stop"
+[initial]
+position_m = [0.0, -0.09e-3]
+[[steps]]
+at = { time_s = 0.05 }
+do = "arm"
+[[steps]]
+do = "levitate"
+EOF
+amb controller $RIG --bus vcan0+vcan1 --scenario /tmp/hold-long.toml --record /tmp/rec-fault --record-length 2 --pretrigger 0.5 --record-lossless --json > out/fault-ctrl.json 2> out/fault-ctrl.err & CT=$!
+amb plant $RIG --bus vcan0+vcan1 --scenario /tmp/hold-long.toml --json > out/fault-plant.json 2> out/fault-plant.err & PL=$!
+sleep 4
+cansend vcan0 20000204#0020000000008200
+sleep 0.5
+cansend vcan0 20000204#0040000000000000
+sleep 0.5
+cansend vcan0 20000040#0000000000000000
+sleep 0.5
+cansend vcan0 20000304#0040000000000000
+sleep 2
+kill -TERM $CT; wait $CT || true
+kill -TERM $PL; wait $PL || true
+mkdir -p out/rec-fault; cp /tmp/rec-fault/*.mcap out/rec-fault/ 2>/dev/null || true
+echo "fault run done"
+# 8. A flooded transmit queue: vcan1 at 1 Mbit/s (tbf), cangen keeping its queue full.
+/bin/tc qdisc add dev vcan1 root tbf rate 1mbit burst 2kb latency 2ms
+cangen vcan1 -g 0 -i -I 7FF -L 8 & CG=$!
+SCH=tests/fixtures/expander-bus-hold.toml
+amb controller $RIG --bus vcan0+vcan1 --scenario $SCH --no-bus-check --json > out/flood-ctrl.json 2> out/flood-ctrl.err & CT=$!
+amb plant $RIG --bus vcan0+vcan1 --clock realtime --scenario $SCH --json > out/flood-plant.json 2> out/flood-plant.err
+sleep 1
+kill -TERM $CT; wait $CT || true
+kill $CG
+/bin/tc -s qdisc show dev vcan1 > out/flood-tc.txt 2>&1
+/bin/tc qdisc del dev vcan1 root
+echo "flood run done"
+# 9. The expander on the vendor layout of configs/can/mappings/expander-acme.toml.
+cp $RIG configs/rigs/expander-mapped.toml
+echo "" >> configs/rigs/expander-mapped.toml
+echo "[bus]" >> configs/rigs/expander-mapped.toml
+echo "mapping = \"../can/mappings/expander-acme.toml\"" >> configs/rigs/expander-mapped.toml
+cat > /tmp/mapped-drop.toml <<EOF
+[scenario]
+name = "mapped-drop"
+rig = "expander"
+duration_s = 1.0
+seed = 3
+on_refusal = "stop"
+[initial]
+position_m = [0.0, -0.09e-3]
+[[steps]]
+at = { time_s = 0.05 }
+do = "arm"
+[[steps]]
+do = "levitate"
+[[steps]]
+at = { state = "levitated", after_s = 0.3 }
+do = "drop"
+pattern = { kind = "all-axes" }
+EOF
+amb bus dump --bus vcan0+vcan1 --duration 120 --out out/mapped-dump.log 2> out/mapped-dump.err & D=$!
+sleep 0.5
+MRIG=configs/rigs/expander-mapped.toml
+amb controller $MRIG --bus vcan0+vcan1 --scenario /tmp/mapped-drop.toml --json > out/mapped-ctrl.json 2> out/mapped-ctrl.err & CT=$!
+amb plant $MRIG --bus vcan0+vcan1 --scenario /tmp/mapped-drop.toml --json > out/mapped-plant.json 2> out/mapped-plant.err
+wait $CT || true
+sleep 0.5
+kill -INT $D; wait $D || true
+echo "mapped run done"
 echo guest done
 '

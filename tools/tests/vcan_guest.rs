@@ -235,3 +235,163 @@ fn plant_and_controller_on_vcan() {
         "paced {a:.3} s for a {b:.3} s log"
     );
 }
+
+/// Decode frames with Python cantools and a DBC (tests/python/foreign_dbc_peer.py).
+fn cantools_decode(dbc: &Path, frames: &[(&str, &rig_io::Frame)]) -> Vec<Value> {
+    use std::io::Write;
+    let input: Vec<Value> = frames
+        .iter()
+        .map(|(m, f)| {
+            let hex: String = f.data().iter().map(|b| format!("{b:02x}")).collect();
+            serde_json::json!({"message": m, "hex": hex})
+        })
+        .collect();
+    let mut child = Command::new("python3")
+        .arg(root().join("tests/python/foreign_dbc_peer.py"))
+        .arg("decode")
+        .arg(dbc)
+        .stdin(std::process::Stdio::piped())
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .expect("python3 (pip install cantools)");
+    child
+        .stdin
+        .take()
+        .expect("stdin")
+        .write_all(Value::Array(input).to_string().as_bytes())
+        .expect("write");
+    let out = child.wait_with_output().expect("peer");
+    assert!(
+        out.status.success(),
+        "cantools peer: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_slice::<Vec<Value>>(&out.stdout).expect("JSON")
+}
+
+/// 7.–9.: bus faults as error frames, a flooded transmit queue, a vendor's layout.
+#[test]
+fn bus_faults_a_flooded_queue_and_a_vendor_layout_on_vcan() {
+    let dir = results();
+
+    // 7. Error-passive for 0.5 s (> passive_timeout_s 0.1), then bus-off: two bus
+    //    faults, the bus alarm, the rotor dropped and not lifted again although the
+    //    bus came back (error-active after the restart).
+    let c = json(&dir, "fault-ctrl.json");
+    let err = read(&dir, "fault-ctrl.err");
+    assert_eq!(c["bus_faults"], 2, "{c}\n{err}");
+    assert!(
+        c["alarms"].as_str().unwrap_or("").contains("bus fault"),
+        "{c}"
+    );
+    assert_eq!(c["final_state"], "Dropped", "{c}");
+    let h = &c["bus_health"];
+    assert_eq!(h["state"], "error-active", "{h}");
+    assert!(h["error_frames"].as_u64().unwrap() >= 4, "{h}");
+    assert_eq!(
+        (h["bus_off_count"].as_u64(), h["restarts"].as_u64()),
+        (Some(1), Some(1)),
+        "{h}"
+    );
+    for want in [
+        "bus: error-passive for",
+        "bus: bus-off",
+        "bus: back, error-active",
+    ] {
+        assert_eq!(
+            err.matches(want).count(),
+            if want.contains("back") { 2 } else { 1 },
+            "{want}: {err}"
+        );
+    }
+    let recs: Vec<_> = std::fs::read_dir(dir.join("rec-fault"))
+        .expect("rec-fault")
+        .filter_map(|e| e.ok())
+        .filter(|e| e.path().extension().is_some_and(|x| x == "mcap"))
+        .collect();
+    assert!(!recs.is_empty(), "the bus alarm started no record");
+
+    // 8. A 1 Mbit/s vcan1 kept full by cangen: the controller's writes find the queue
+    //    full and are counted, never waited for: it steps on every sample the real-time
+    //    plant sends (its cycles within 1 % of the plant's).
+    let fc = json(&dir, "flood-ctrl.json");
+    let fp = json(&dir, "flood-plant.json");
+    let full = fc["bus_health"]["tx_queue_full"].as_u64().unwrap_or(0);
+    assert!(full > 100, "TX queue full {full}: {fc}");
+    let (cc, pc) = (
+        fc["cycles"].as_f64().unwrap(),
+        fp["cycles"].as_f64().unwrap(),
+    );
+    assert!(pc > 20_000.0, "the plant ran {pc} cycles: {fp}");
+    assert!(cc >= 0.99 * pc, "controller {cc} of {pc} cycles: {fc}");
+    let tc = read(&dir, "flood-tc.txt");
+    assert!(tc.contains("dropped") && tc.contains("tbf"), "{tc}");
+
+    // 9. The vendor layout: lockstep levitation and drop, no sample lost or
+    //    implausible, and the dump decoded by cantools with the vendor's DBC.
+    let mc = json(&dir, "mapped-ctrl.json");
+    let mp = json(&dir, "mapped-plant.json");
+    assert_eq!(mc["final_state"], "Dropped", "{mc}");
+    assert_eq!(
+        (mc["rx_lost"].as_u64(), mc["rx_implausible"].as_u64()),
+        (Some(0), Some(0)),
+        "{mc}"
+    );
+    assert_eq!(mp["end"], "the controller ended the run", "{mp}");
+    assert_eq!(mp["missed_commands"], 0, "{mp}");
+    let log = candump::parse_log(&read(&dir, "mapped-dump.log")).expect("mapped dump");
+    let frames: Vec<&rig_io::Frame> = log.iter().map(|l| &l.frame).collect();
+    let of = |id: u32| {
+        frames
+            .iter()
+            .copied()
+            .filter(move |f| f.id == id && !f.extended)
+    };
+    let cycles = mp["cycles"].as_u64().unwrap() as usize;
+    assert_eq!(of(0xC0).count(), cycles, "a SensorBlock per cycle");
+    assert!(of(0xD0).count() + 1 >= cycles, "an AmpDemand per cycle");
+    assert!(
+        of(0x1A0).count() >= 2 * (cycles / 5),
+        "two AmpFeedback pages every 5th cycle"
+    );
+    assert_eq!(
+        of(layout::SENSOR.fd_id).count(),
+        0,
+        "our sample frame is not used"
+    );
+    let dbc = root().join("configs/can/mappings/expander-acme.dbc");
+    let mut pick: Vec<(&str, &rig_io::Frame)> = Vec::new();
+    pick.extend(of(0xC0).step_by(50).map(|f| ("SensorBlock", f)));
+    pick.extend(of(0xD0).step_by(50).map(|f| ("AmpDemand", f)));
+    pick.extend(of(0x1A0).step_by(10).map(|f| ("AmpFeedback", f)));
+    let d = cantools_decode(&dbc, &pick);
+    let mut levitated = 0;
+    for (v, (m, _)) in d.iter().zip(&pick) {
+        if *m == "SensorBlock" {
+            for s in ["DE_X", "DE_Y", "NDE_X", "NDE_Y"] {
+                let um = v[s].as_f64().expect("position");
+                assert!(um.abs() < 200.0, "{s} {um} µm: outside the probes' range");
+            }
+            assert!(
+                v["Speed"].as_f64().unwrap() < 1.0,
+                "{v}: no spin in this run"
+            );
+        }
+        if *m == "AmpDemand" && v["En_DE_X"] == 1.0 {
+            levitated += 1;
+            let i = v["I_DE_X"].as_f64().unwrap();
+            assert!(i.abs() <= 3.0 + 5e-4, "{v}: beyond the 3 A limit");
+        }
+    }
+    assert!(
+        levitated >= 3,
+        "no levitated command among the decoded frames"
+    );
+    // The last command after the drop: every axis off.
+    let last = of(0xD0).last().expect("AmpDemand");
+    let v = &cantools_decode(&dbc, &[("AmpDemand", last)])[0];
+    for s in ["En_DE_X", "En_DE_Y", "En_NDE_X", "En_NDE_Y"] {
+        assert_eq!(v[s], 0.0, "{v}");
+    }
+}

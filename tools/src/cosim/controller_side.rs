@@ -106,6 +106,9 @@ pub struct ControllerSummary {
     pub rx_crc_errors: u64,
     pub rx_lost: u64,
     pub rx_repeated: u64,
+    /// A rig's own layout: sensor values out of range or too fast (passed as invalid).
+    #[serde(default)]
+    pub rx_implausible: u64,
     pub end: String,
     /// Step compute time (ns): p50, p99, max.
     pub compute_ns: [u64; 3],
@@ -583,6 +586,7 @@ impl ControllerSide {
             rx_accepted: st.accepted,
             rx_crc_errors: st.crc_errors,
             rx_lost: st.lost,
+            rx_implausible: st.implausible,
             rx_repeated: st.repeated,
             end,
             compute_ns: self.compute_ns(),
