@@ -52,9 +52,9 @@ pub trait Bus {
     fn transport_loss(&self) -> Option<TransportLoss> {
         None
     }
-    /// The bus's error state and what this node's socket lost, when the transport has
-    /// them (SocketCAN); `None` for transports without a CAN controller.
-    fn health(&self) -> Option<crate::bus_health::BusHealth> {
+    /// The bus's error state and what this node's socket lost, per channel, when the
+    /// transport has them (SocketCAN); `None` for transports without a CAN controller.
+    fn health(&self) -> Option<crate::bus_health::ChannelsHealth> {
         None
     }
 }
@@ -72,7 +72,7 @@ impl<B: Bus + ?Sized> Bus for Box<B> {
     fn transport_loss(&self) -> Option<TransportLoss> {
         (**self).transport_loss()
     }
-    fn health(&self) -> Option<crate::bus_health::BusHealth> {
+    fn health(&self) -> Option<crate::bus_health::ChannelsHealth> {
         (**self).health()
     }
 }

@@ -284,6 +284,48 @@ impl BusHealth {
     }
 }
 
+/// Channels of a bus whose health is kept apart (`vcan0+vcan1`: rig frames on the first).
+pub const MAX_CHANNELS: usize = 2;
+
+/// The health of each channel of a bus (one or two), as the heartbeat, the console and
+/// the record show it; `merged` is what the fault policy judges. `Copy`, fixed size.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct ChannelsHealth {
+    /// Channels reported: 1 or 2.
+    pub channels: u8,
+    pub per_channel: [BusHealth; MAX_CHANNELS],
+}
+
+impl ChannelsHealth {
+    /// The health of a bus of `channels.len()` channels (at most [`MAX_CHANNELS`] are kept).
+    pub fn of(channels: &[BusHealth]) -> ChannelsHealth {
+        let mut c = ChannelsHealth::default();
+        for (slot, h) in c.per_channel.iter_mut().zip(channels) {
+            *slot = *h;
+            c.channels += 1;
+        }
+        c
+    }
+
+    /// The channels reported.
+    pub fn channels(&self) -> &[BusHealth] {
+        &self.per_channel[..(self.channels as usize).min(MAX_CHANNELS)]
+    }
+
+    /// The channels together: the worse state, the counts added.
+    pub fn merged(&self) -> BusHealth {
+        let mut it = self.channels().iter();
+        let first = it.next().copied().unwrap_or_default();
+        it.fold(first, |a, b| a.merge(b))
+    }
+}
+
+impl From<BusHealth> for ChannelsHealth {
+    fn from(h: BusHealth) -> ChannelsHealth {
+        ChannelsHealth::of(&[h])
+    }
+}
+
 /// When the bus counts as faulty for the controller (the rig's `[bus.faults]`): the
 /// controller then raises its bus alarm and takes its alarm action (drop, or e-stop).
 #[derive(Debug, Clone, Copy, PartialEq, serde::Deserialize, serde::Serialize)]
@@ -481,5 +523,10 @@ mod tests {
         let m = a.merge(&b);
         assert_eq!(m.state, BusState::BusOff);
         assert_eq!(m.tx_queue_full, 5);
+        let c = ChannelsHealth::of(&[a, b]);
+        assert_eq!(c.channels().len(), 2);
+        assert_eq!(c.merged(), m);
+        assert_eq!(ChannelsHealth::from(a).merged(), a);
+        assert_eq!(ChannelsHealth::default().merged(), BusHealth::default());
     }
 }

@@ -2,8 +2,10 @@
 //! operator command and a refusal look like on the bus. Numbering of states, commands,
 //! patterns and refusal reasons is part of the protocol (docs/can-protocol.md).
 
+use crate::bus_health::ChannelsHealth;
 use crate::message::{
-    CommandMsg, OperatorAckMsg, OperatorCmdMsg, SensorMsg, StatusMsg, AXES, PLANES,
+    BusChannelMsg, BusHealthMsg, CommandMsg, OperatorAckMsg, OperatorCmdMsg, SensorMsg, StatusMsg,
+    AXES, PLANES,
 };
 use amb_controller::layout::{MAX_AXES, MAX_SENSOR_PLANES};
 use amb_controller::supervisor::RefusalReason;
@@ -93,6 +95,83 @@ pub fn status_msg(c: &Command, speed_rad_s: f64, drop_counter: u8) -> StatusMsg 
         drop_counter,
         recorder_fault: false,
     }
+}
+
+/// The wire form of the bus health the link reports, `fault` the controller's judgement
+/// of it (the bus alarm's condition). Counts saturate to their signal's width (a
+/// counter's saturation is not a value error, so it is not counted as one).
+pub fn bus_health_msg(h: &ChannelsHealth, fault: bool) -> BusHealthMsg {
+    let mut m = BusHealthMsg {
+        present: true,
+        fault,
+        channels: h.channels().len() as u8,
+        ..BusHealthMsg::default()
+    };
+    let u16_of = |v: u64| v.min(u64::from(u16::MAX)) as u16;
+    for (c, b) in m.channel.iter_mut().zip(h.channels()) {
+        *c = BusChannelMsg {
+            state: b.state.code(),
+            tx_errors: b.tx_errors,
+            rx_errors: b.rx_errors,
+            bus_offs: b.bus_off_count.min(u32::from(u8::MAX)) as u8,
+            error_frames: u16_of(b.error_frames),
+            tx_queue_full: u16_of(b.tx_queue_full),
+            rx_overruns: u16_of(b.rx_overruns),
+        };
+    }
+    m
+}
+
+/// The name of a bus state code (`error-active`, `warning`, `error-passive`,
+/// `bus-off`): [`crate::layout::BUS_STATE_VALUES`].
+pub fn bus_state_name(c: u8) -> &'static str {
+    crate::layout::value_name(crate::layout::BUS_STATE_VALUES, c).unwrap_or("unknown")
+}
+
+/// The bus health as the console's header and `amb operator`'s `status` write it:
+/// `vcan0 error-active TX 0 RX 0 | vcan1 bus-off TX 255 RX 0 | error frames 3
+/// overruns 0 txq-full 0 bus-offs 1`, with `| FAULT` while the bus alarm's condition
+/// holds. Channel k is named by the k-th interface of `bus` (`vcan0+vcan1`), else
+/// `ch<k>`.
+pub fn bus_health_text(m: &BusHealthMsg, bus: &str) -> String {
+    use std::fmt::Write;
+    let mut names = bus.split('+');
+    let mut o = String::new();
+    let n = (m.channels as usize).min(m.channel.len());
+    let (mut frames, mut over, mut txq, mut offs) = (0u64, 0u64, 0u64, 0u64);
+    for (k, c) in m.channel[..n].iter().enumerate() {
+        let name = names.next().filter(|_| bus.contains('+') || n == 1);
+        let _ = match name {
+            Some(i) => write!(o, "{i} "),
+            None => write!(o, "ch{k} "),
+        };
+        let _ = write!(
+            o,
+            "{} TX {} RX {} | ",
+            bus_state_name(c.state),
+            c.tx_errors,
+            c.rx_errors
+        );
+        frames += u64::from(c.error_frames);
+        over += u64::from(c.rx_overruns);
+        txq += u64::from(c.tx_queue_full);
+        offs += u64::from(c.bus_offs);
+    }
+    let _ = write!(
+        o,
+        "error frames {frames} overruns {over} txq-full {txq} bus-offs {offs}"
+    );
+    if m.fault {
+        o.push_str(" | FAULT");
+    }
+    o
+}
+
+/// Whether the bus health is worth the operator's eye: a channel not error-active,
+/// or the fault.
+pub fn bus_health_alarming(m: &BusHealthMsg) -> bool {
+    let n = (m.channels as usize).min(m.channel.len());
+    m.fault || m.channel[..n].iter().any(|c| c.state != 0)
 }
 
 pub const OP_ARM: u8 = 1;
@@ -303,6 +382,50 @@ pub fn ack_msg(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn bus_health_goes_on_the_wire_saturated_and_reads_as_one_line() {
+        use crate::bus_health::{BusHealth, BusState};
+        for s in [
+            BusState::ErrorActive,
+            BusState::Warning,
+            BusState::ErrorPassive,
+            BusState::BusOff,
+        ] {
+            assert_eq!(bus_state_name(s.code()), s.name());
+        }
+        let h = ChannelsHealth::of(&[
+            BusHealth {
+                tx_errors: 3,
+                error_frames: 70_000,
+                rx_overruns: 2,
+                ..BusHealth::default()
+            },
+            BusHealth {
+                state: BusState::BusOff,
+                tx_errors: 255,
+                bus_off_count: 300,
+                tx_queue_full: 5,
+                ..BusHealth::default()
+            },
+        ]);
+        let m = bus_health_msg(&h, true);
+        assert!(m.present && m.fault);
+        assert_eq!(m.channels, 2);
+        assert_eq!(m.channel[0].error_frames, u16::MAX);
+        assert_eq!(m.channel[1].bus_offs, u8::MAX);
+        assert_eq!(
+            bus_health_text(&m, "can0+can1"),
+            "can0 error-active TX 3 RX 0 | can1 bus-off TX 255 RX 0 | error frames 65535 overruns 2 txq-full 5 bus-offs 255 | FAULT"
+        );
+        assert!(bus_health_alarming(&m));
+        let one = bus_health_msg(&ChannelsHealth::of(&[BusHealth::default()]), false);
+        assert_eq!(
+            bus_health_text(&one, "vcan0"),
+            "vcan0 error-active TX 0 RX 0 | error frames 0 overruns 0 txq-full 0 bus-offs 0"
+        );
+        assert!(!bus_health_alarming(&one));
+    }
 
     #[test]
     fn every_code_has_its_one_name_in_the_layout() {

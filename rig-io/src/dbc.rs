@@ -76,7 +76,9 @@ pub fn cycle_time_ms(m: &MessageLayout) -> Option<f64> {
             Some(loop_ms)
         }
         id if id == layout::AMP_STATUS.fd_id => Some(loop_ms * p.amp_status_every as f64),
-        id if id == layout::STATUS.fd_id => Some(1e3 / p.status_rate_hz),
+        id if id == layout::STATUS.fd_id || id == layout::BUS_HEALTH.fd_id => {
+            Some(1e3 / p.status_rate_hz)
+        }
         _ => None,
     }
 }

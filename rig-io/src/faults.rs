@@ -221,7 +221,7 @@ impl<B: Bus> Bus for FaultyBus<B> {
         self.inner.name()
     }
 
-    fn health(&self) -> Option<crate::bus_health::BusHealth> {
+    fn health(&self) -> Option<crate::bus_health::ChannelsHealth> {
         self.inner.health()
     }
 }

@@ -107,6 +107,14 @@ pub const REASON_VALUES: Values = &[
     (17, "no-sensor-data"),
 ];
 
+/// Fault-confinement states of a CAN channel (`rig_io::bus_health::BusState::code`).
+pub const BUS_STATE_VALUES: Values = &[
+    (0, "error-active"),
+    (1, "warning"),
+    (2, "error-passive"),
+    (3, "bus-off"),
+];
+
 /// The name of `code` in `values`.
 pub fn value_name(values: Values, code: u8) -> Option<&'static str> {
     values.iter().find(|(c, _)| *c == code).map(|(_, n)| *n)
@@ -804,8 +812,39 @@ pub const PLANT_TRUTH: MessageLayout = MessageLayout {
     ],
 };
 
+/// The bus health the controller sees, per channel (issue 17): sent with every heartbeat
+/// while the link reports health (SocketCAN), never on links without a CAN controller
+/// (shared memory, in-memory). Counts saturate at 65535 (bus-offs at 255).
+pub const BUS_HEALTH: MessageLayout = MessageLayout {
+    name: "ControllerBusHealth",
+    fd_id: 0x310,
+    classic_id: 0x710,
+    payload_len: 22,
+    sender: Sender::Controller,
+    comment: "With the heartbeat: the controller's CAN channels' fault-confinement state, error counters and losses.",
+    signals: &[
+        flag("Present", 0, 0, "the link reports bus health (always set when the message is sent)"),
+        flag("Fault", 0, 1, "the bus is faulty for the controller now ([bus.faults]: bus-off, error-passive too long): the bus alarm"),
+        int("Channels", 1, 8, false, 1.0, "", "channels reported (1 or 2; with two, rig frames on channel 0)"),
+        coded("State0", 2, BUS_STATE_VALUES, "channel 0 state: 0 error-active 1 warning 2 error-passive 3 bus-off"),
+        int("TxErrors0", 3, 8, false, 1.0, "", "channel 0 transmit error counter (last reported)"),
+        int("RxErrors0", 4, 8, false, 1.0, "", "channel 0 receive error counter (last reported)"),
+        int("BusOffs0", 5, 8, false, 1.0, "", "channel 0 bus-offs since start (saturating)"),
+        int("ErrorFrames0", 6, 16, false, 1.0, "", "channel 0 error frames received since start (saturating)"),
+        int("TxQueueFull0", 8, 16, false, 1.0, "", "channel 0 frames not sent, transmit queue full (saturating)"),
+        int("RxOverruns0", 10, 16, false, 1.0, "", "channel 0 frames the receive queue dropped (saturating)"),
+        coded("State1", 12, BUS_STATE_VALUES, "channel 1 state: 0 error-active 1 warning 2 error-passive 3 bus-off"),
+        int("TxErrors1", 13, 8, false, 1.0, "", "channel 1 transmit error counter (last reported)"),
+        int("RxErrors1", 14, 8, false, 1.0, "", "channel 1 receive error counter (last reported)"),
+        int("BusOffs1", 15, 8, false, 1.0, "", "channel 1 bus-offs since start (saturating)"),
+        int("ErrorFrames1", 16, 16, false, 1.0, "", "channel 1 error frames received since start (saturating)"),
+        int("TxQueueFull1", 18, 16, false, 1.0, "", "channel 1 frames not sent, transmit queue full (saturating)"),
+        int("RxOverruns1", 20, 16, false, 1.0, "", "channel 1 frames the receive queue dropped (saturating)"),
+    ],
+};
+
 /// Every message, in id order.
-pub const MESSAGES: [&MessageLayout; 8] = [
+pub const MESSAGES: [&MessageLayout; 9] = [
     &ALARM,
     &SENSOR,
     &COMMAND,
@@ -813,6 +852,7 @@ pub const MESSAGES: [&MessageLayout; 8] = [
     &OPERATOR_COMMAND,
     &OPERATOR_ACK,
     &STATUS,
+    &BUS_HEALTH,
     &PLANT_TRUTH,
 ];
 

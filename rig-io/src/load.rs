@@ -172,7 +172,7 @@ fn frame_time_s(p: &BusProfile, l: &MessageLayout) -> (f64, usize) {
 }
 
 /// Load of the periodic traffic: sensor and command frames every cycle, AmpStatus
-/// every `amp_status_every` cycles, status at `status_rate_hz`. Event frames (alarm,
+/// every `amp_status_every` cycles, status and bus health at `status_rate_hz`. Event frames (alarm,
 /// operator) are rare and not counted. Refused above 100 % on any channel.
 pub fn load(p: &BusProfile, loop_rate_hz: f64) -> Result<LoadReport, LoadError> {
     let (rep, per_hz, fixed) = compute(p, loop_rate_hz)?;
@@ -222,7 +222,8 @@ fn compute(p: &BusProfile, loop_rate_hz: f64) -> Result<Computed, LoadError> {
     }
     let rig_ch = 0u8;
     let ctrl_ch = if p.channels == 2 { 1u8 } else { 0u8 };
-    let traffic: [(&MessageLayout, u8, f64); 4] = [
+    // The bus health goes with every heartbeat on a CAN bus (SocketCAN always reports it).
+    let traffic: [(&MessageLayout, u8, f64); 5] = [
         (&layout::SENSOR, rig_ch, loop_rate_hz),
         (&layout::COMMAND, ctrl_ch, loop_rate_hz),
         (
@@ -231,6 +232,7 @@ fn compute(p: &BusProfile, loop_rate_hz: f64) -> Result<Computed, LoadError> {
             loop_rate_hz / p.amp_status_every as f64,
         ),
         (&layout::STATUS, ctrl_ch, p.status_rate_hz),
+        (&layout::BUS_HEALTH, ctrl_ch, p.status_rate_hz),
     ];
     let mut lines = Vec::new();
     let mut channel_load = vec![0.0; p.channels as usize];
@@ -242,7 +244,7 @@ fn compute(p: &BusProfile, loop_rate_hz: f64) -> Result<Computed, LoadError> {
         let fps = rate * n as f64;
         let load = fps * t;
         channel_load[ch as usize] += load;
-        if l.fd_id == layout::STATUS.fd_id {
+        if l.fd_id == layout::STATUS.fd_id || l.fd_id == layout::BUS_HEALTH.fd_id {
             fixed[ch as usize] += load;
         } else {
             per_hz[ch as usize] += load / loop_rate_hz;

@@ -66,6 +66,35 @@ pub struct StatusMsg {
     pub recorder_fault: bool,
 }
 
+/// One CAN channel's health on the wire ([`layout::BUS_HEALTH`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct BusChannelMsg {
+    /// `BusState::code`: 0 error-active 1 warning 2 error-passive 3 bus-off.
+    pub state: u8,
+    pub tx_errors: u8,
+    pub rx_errors: u8,
+    /// Saturating counts since the start.
+    pub bus_offs: u8,
+    pub error_frames: u16,
+    pub tx_queue_full: u16,
+    pub rx_overruns: u16,
+}
+
+/// Channels of [`BusHealthMsg`].
+pub const BUS_CHANNELS: usize = 2;
+
+/// The controller's bus health (controller → all), with the heartbeat.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct BusHealthMsg {
+    /// The link reports health (set in every message sent).
+    pub present: bool,
+    /// The bus is faulty for the controller now (the bus alarm's condition).
+    pub fault: bool,
+    /// Channels reported (1 or 2).
+    pub channels: u8,
+    pub channel: [BusChannelMsg; BUS_CHANNELS],
+}
+
 /// An alarm raised (controller → all).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub struct AlarmMsg {
@@ -152,11 +181,12 @@ pub enum Message {
     Alarm(AlarmMsg),
     OperatorCommand(OperatorCmdMsg),
     OperatorAck(OperatorAckMsg),
+    BusHealth(BusHealthMsg),
     Truth(TruthMsg),
 }
 
 /// Index of each message kind (for per-kind counters).
-pub const KINDS: usize = 8;
+pub const KINDS: usize = layout::MESSAGES.len();
 
 impl Message {
     pub fn layout(&self) -> &'static MessageLayout {
@@ -168,6 +198,7 @@ impl Message {
             Message::Alarm(_) => &layout::ALARM,
             Message::OperatorCommand(_) => &layout::OPERATOR_COMMAND,
             Message::OperatorAck(_) => &layout::OPERATOR_ACK,
+            Message::BusHealth(_) => &layout::BUS_HEALTH,
             Message::Truth(_) => &layout::PLANT_TRUTH,
         }
     }
@@ -277,6 +308,20 @@ impl Message {
                 w.int("State", m.state as i64);
                 w.put("ValueA", m.value_a);
                 w.put("ValueB", m.value_b);
+            }
+            Message::BusHealth(m) => {
+                w.flag("Present", m.present);
+                w.flag("Fault", m.fault);
+                w.int("Channels", m.channels as i64);
+                for (names, c) in BUS_CHANNEL_SIGNALS.iter().zip(&m.channel) {
+                    w.int(names[0], c.state as i64);
+                    w.int(names[1], c.tx_errors as i64);
+                    w.int(names[2], c.rx_errors as i64);
+                    w.int(names[3], c.bus_offs as i64);
+                    w.int(names[4], c.error_frames as i64);
+                    w.int(names[5], c.tx_queue_full as i64);
+                    w.int(names[6], c.rx_overruns as i64);
+                }
             }
             Message::Truth(m) => {
                 w.int("Bearing", m.bearing as i64);
@@ -406,6 +451,26 @@ impl Message {
                     value: r.flag("HasValue").then(|| r.get("Value")),
                 })
             }
+            id if id == layout::BUS_HEALTH.fd_id => {
+                let mut m = BusHealthMsg {
+                    present: r.flag("Present"),
+                    fault: r.flag("Fault"),
+                    channels: r.int("Channels") as u8,
+                    ..BusHealthMsg::default()
+                };
+                for (c, names) in m.channel.iter_mut().zip(&BUS_CHANNEL_SIGNALS) {
+                    *c = BusChannelMsg {
+                        state: r.int(names[0]) as u8,
+                        tx_errors: r.int(names[1]) as u8,
+                        rx_errors: r.int(names[2]) as u8,
+                        bus_offs: r.int(names[3]) as u8,
+                        error_frames: r.int(names[4]) as u16,
+                        tx_queue_full: r.int(names[5]) as u16,
+                        rx_overruns: r.int(names[6]) as u16,
+                    };
+                }
+                Message::BusHealth(m)
+            }
             id if id == layout::PLANT_TRUTH.fd_id => {
                 let mut m = TruthMsg {
                     bearing: r.int("Bearing") as u8,
@@ -441,6 +506,28 @@ impl Message {
         })
     }
 }
+
+/// The signals of each channel of [`layout::BUS_HEALTH`], in layout order.
+const BUS_CHANNEL_SIGNALS: [[&str; 7]; BUS_CHANNELS] = [
+    [
+        "State0",
+        "TxErrors0",
+        "RxErrors0",
+        "BusOffs0",
+        "ErrorFrames0",
+        "TxQueueFull0",
+        "RxOverruns0",
+    ],
+    [
+        "State1",
+        "TxErrors1",
+        "RxErrors1",
+        "BusOffs1",
+        "ErrorFrames1",
+        "TxQueueFull1",
+        "RxOverruns1",
+    ],
+];
 
 const CURRENTS: [&str; AXES] = ["Current0", "Current1", "Current2", "Current3", "Current4"];
 const MEASURED: [&str; AXES] = [

@@ -313,6 +313,57 @@ fn truth(i: u32) -> Case {
     )
 }
 
+fn bus_health(i: u32) -> Case {
+    let ch = |k: u32| BusChannelMsg {
+        state: ((i + k) % 4) as u8,
+        tx_errors: (128 + 60 * i + k) as u8,
+        rx_errors: (255 - 40 * i - k) as u8,
+        bus_offs: (i * 100 + k) as u8,
+        error_frames: (65_535 - 1000 * i - k) as u16,
+        tx_queue_full: (i * 7 + k) as u16,
+        rx_overruns: (30_000 * i + k) as u16,
+    };
+    let m = BusHealthMsg {
+        present: true,
+        fault: i == 1,
+        channels: 1 + (i as u8 & 1),
+        channel: [ch(0), ch(1)],
+    };
+    let mut v = vec![
+        ("Present", b(m.present)),
+        ("Fault", b(m.fault)),
+        ("Channels", m.channels as f64),
+    ];
+    const NAMES: [[&str; 7]; 2] = [
+        [
+            "State0",
+            "TxErrors0",
+            "RxErrors0",
+            "BusOffs0",
+            "ErrorFrames0",
+            "TxQueueFull0",
+            "RxOverruns0",
+        ],
+        [
+            "State1",
+            "TxErrors1",
+            "RxErrors1",
+            "BusOffs1",
+            "ErrorFrames1",
+            "TxQueueFull1",
+            "RxOverruns1",
+        ],
+    ];
+    for (n, c) in NAMES.iter().zip(&m.channel) {
+        let vals = [c.state, c.tx_errors, c.rx_errors, c.bus_offs]
+            .map(f64::from)
+            .into_iter()
+            .chain([c.error_frames, c.tx_queue_full, c.rx_overruns].map(f64::from));
+        v.extend(n.iter().copied().zip(vals));
+    }
+    (Message::BusHealth(m), v)
+}
+
 /// Three rounds of every kind.
 fn cases() -> Vec<Case> {
     let mut v = Vec::new();
@@ -324,6 +375,7 @@ fn cases() -> Vec<Case> {
         v.push(operator_command(i));
         v.push(operator_ack(i));
         v.push(status(i));
+        v.push(bus_health(i));
         v.push(truth(i));
     }
     v

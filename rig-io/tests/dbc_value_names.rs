@@ -6,6 +6,7 @@
 //!
 //! cantools is required (pip install cantools; scripts/test-all.sh installs it).
 
+use rig_io::bus_health::{BusHealth, BusState, ChannelsHealth};
 use rig_io::codec::{Encoder, Frames};
 use rig_io::convert;
 use rig_io::message::{OperatorAckMsg, StatusMsg};
@@ -40,7 +41,7 @@ for line in sys.stdin.read().split("\n"):
     fid, hexdata = line.split()
     msg = db.get_message_by_frame_id(int(fid))
     sig = msg.decode(bytes.fromhex(hexdata), decode_choices=True)
-    for k in ("State", "Result", "Reason", "Command"):
+    for k in ("State", "Result", "Reason", "Command", "State0", "State1"):
         if k in sig:
             out.append(f"{msg.name}.{k}={sig[k]}")
 missing = []
@@ -51,7 +52,7 @@ for msg in db.messages:
         if not s.comment:
             missing.append(msg.name + "." + s.name)
 out.append("missing comments: " + ",".join(missing))
-for name in ("SensorSample", "AmpCommand", "AmpStatus", "ControllerStatus", "Alarm"):
+for name in ("SensorSample", "AmpCommand", "AmpStatus", "ControllerStatus", "ControllerBusHealth", "Alarm"):
     out.append(f"cycle {name} {db.get_message_by_name(name).cycle_time}")
 print("\n".join(out))
 "#;
@@ -104,10 +105,25 @@ fn cantools_decodes_states_and_refusal_reasons_to_their_names() {
         value_a: 0.0,
         value_b: 0.0,
     });
+    // Two channels: the rig's warning, the controller's bus-off.
+    let health = ChannelsHealth::of(&[
+        BusHealth {
+            state: BusState::Warning,
+            tx_errors: 100,
+            ..BusHealth::default()
+        },
+        BusHealth {
+            state: BusState::BusOff,
+            tx_errors: 255,
+            ..BusHealth::default()
+        },
+    ]);
+    let bus = Message::BusHealth(convert::bus_health_msg(&health, true));
     let mut lines = Vec::new();
     for shape in [Shape::Fd, Shape::Classic] {
         lines.extend(frames(&status, shape));
         lines.extend(frames(&ack, shape));
+        lines.extend(frames(&bus, shape));
     }
     let out = decode(&lines);
     // FD and the classic part that carries the signal: the same names.
@@ -119,11 +135,18 @@ fn cantools_decodes_states_and_refusal_reasons_to_their_names() {
         "OperatorAck.State=landed",
         "OperatorAck.Command=levitate",
         "OperatorAck_P0.Reason=not-armed",
+        "ControllerBusHealth.State0=warning",
+        "ControllerBusHealth.State1=bus-off",
+        "ControllerBusHealth_P0.State0=warning",
+        "ControllerBusHealth_P2.State1=bus-off",
     ] {
         assert!(out.lines().any(|l| l == want), "no `{want}` in:\n{out}");
     }
     // The names are the code's display names (the console's, the records').
     assert_eq!(convert::state_name(spinning), "spinning");
+    for s in [BusState::Warning, BusState::BusOff] {
+        assert_eq!(convert::bus_state_name(s.code()), s.name());
+    }
     assert!(
         out.contains("missing comments: \n") || out.contains("missing comments: \r\n"),
         "signals without a comment:\n{out}"
@@ -135,6 +158,7 @@ fn cantools_decodes_states_and_refusal_reasons_to_their_names() {
         "cycle AmpCommand 0.1",
         "cycle AmpStatus 0.5",
         "cycle ControllerStatus 5",
+        "cycle ControllerBusHealth 5",
         "cycle Alarm None",
     ] {
         assert!(

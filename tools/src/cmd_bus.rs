@@ -363,7 +363,7 @@ impl rig_io::Bus for NodeBus {
             NodeBus::Faulty(b) => b.transport_loss(),
         }
     }
-    fn health(&self) -> Option<rig_io::bus_health::BusHealth> {
+    fn health(&self) -> Option<rig_io::bus_health::ChannelsHealth> {
         match self {
             NodeBus::Plain(b) => b.health(),
             NodeBus::Faulty(b) => b.health(),

@@ -114,6 +114,9 @@ pub fn diff(rec: &Replay, ctrl: &ControllerConfig) -> Result<DiffReport, String>
         input.axial_valid = s.axial_valid();
         input.speed_rad_s = s.speed_rad_s;
         input.speed_valid = s.speed_valid();
+        // The bus-fault input the recording controller had (its link's bus health as
+        // the rig's `[bus.faults]` judged it).
+        c.set_bus_fault(s.bus_fault);
         let out = c.step(&input);
         let mut same = true;
         let n = s.current_cmd_a.len().min(out.current_a.len());

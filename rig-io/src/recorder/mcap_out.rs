@@ -14,7 +14,8 @@ use super::inputs::{CommandRecord, COMMAND_SCHEMA};
 use super::proto;
 use super::sample::{RecordSample, TRUTH_BEARINGS, TRUTH_UNITS};
 use super::window::{RecordSink, TriggerCause};
-use crate::convert::state_name;
+use crate::bus_health::MAX_CHANNELS;
+use crate::convert::{bus_state_name, state_name};
 use mcap::records::{MessageHeader, Metadata};
 use mcap::{Attachment, WriteOptions, Writer};
 use serde::Serialize;
@@ -68,7 +69,8 @@ pub fn log_level_and_name(kind: &str) -> (u8, &'static str) {
         | "events-lost"
         | "samples-missed"
         | "lift-off-saturation"
-        | "drive-disabled" => LOG_WARNING,
+        | "drive-disabled"
+        | "bus" => LOG_WARNING,
         _ => LOG_INFO,
     };
     (level, name)
@@ -328,8 +330,11 @@ struct EventMsg<'a> {
 }
 
 /// position, sensor, current command, current measured, speed, state, events,
-/// commands, plant truth, log.
-const CHANNELS: usize = 10;
+/// commands, plant truth, log, bus health.
+const CHANNELS: usize = 11;
+
+/// Fields of the largest `/bus/health` message: fault, channels, every channel's.
+const BUS_MSG_FIELDS: usize = 2 + MAX_CHANNELS * proto::BUS_QUANTITIES.len();
 
 struct Open {
     w: Writer<BufWriter<File>>,
@@ -337,6 +342,8 @@ struct Open {
     ch: [u16; CHANNELS],
     seq: u32,
     last_state: Option<(u8, u8)>,
+    /// Each channel's state code and the fault flag of the last sample with bus health.
+    last_bus: Option<([u8; MAX_CHANNELS], bool)>,
     samples: u64,
 }
 
@@ -548,9 +555,95 @@ impl McapRecorder {
                 }
             }
         }
+        self.bus(s)?;
         if let Some(o) = self.open.as_mut() {
             o.last_state = Some(st);
             o.samples += 1;
+        }
+        Ok(())
+    }
+
+    /// The sample's bus health on `/bus/health` (when the link reported it), and a
+    /// `bus` event when a channel's state or the fault changes (or is not healthy at
+    /// the record's first sample).
+    fn bus(&mut self, s: &RecordSample) -> Result<(), String> {
+        if s.bus.is_none() && !s.bus_fault {
+            return Ok(());
+        }
+        let chans = s.bus.as_ref().map_or(&[][..], |b| b.channels());
+        let names = proto::bus_field_names();
+        let nq = proto::BUS_QUANTITIES.len();
+        let mut u = [("", 0u32, 0u64); BUS_MSG_FIELDS];
+        u[0] = ("fault", 3, s.bus_fault as u64);
+        u[1] = ("channels", 4, chans.len() as u64);
+        let mut n = 2;
+        let mut states = [0u8; MAX_CHANNELS];
+        for (c, h) in chans.iter().enumerate() {
+            states[c] = h.state.code();
+            let q = [
+                u64::from(h.state.code()),
+                u64::from(h.tx_errors),
+                u64::from(h.rx_errors),
+                h.error_frames,
+                h.bus_errors,
+                u64::from(h.bus_off_count),
+                u64::from(h.restarts),
+                h.tx_queue_full,
+                h.rx_overruns,
+                h.controller_overflows,
+            ];
+            for (j, v) in q.into_iter().enumerate() {
+                let i = c * nq + j;
+                u[n] = (names[i].as_str(), proto::BUS_TAG + i as u32, v);
+                n += 1;
+            }
+        }
+        let (t, cy) = (s.time_s, s.cycle);
+        self.put(
+            10,
+            t,
+            &Scalars {
+                t_s: t,
+                cycle: cy,
+                f: &[],
+                u: &u[..n],
+            },
+        )?;
+        let prev = self.open.as_ref().and_then(|o| o.last_bus);
+        let counters = |c: usize| {
+            chans
+                .get(c)
+                .map(|h| format!(" (TX errors {}, RX errors {})", h.tx_errors, h.rx_errors))
+                .unwrap_or_default()
+        };
+        for c in 0..chans.len() {
+            let text = match prev {
+                Some((p, _)) if p[c] != states[c] => format!(
+                    "channel {c} {} -> {}{}",
+                    bus_state_name(p[c]),
+                    bus_state_name(states[c]),
+                    counters(c)
+                ),
+                None if states[c] != 0 => format!(
+                    "channel {c} {} at the record's start{}",
+                    bus_state_name(states[c]),
+                    counters(c)
+                ),
+                _ => continue,
+            };
+            self.event(s, "bus", &text)?;
+        }
+        let was_fault = prev.is_some_and(|(_, f)| f);
+        if s.bus_fault != was_fault {
+            let text = if s.bus_fault {
+                "fault: the bus alarm's condition ([bus.faults])"
+            } else {
+                "fault over (the bus alarm stays latched until reset)"
+            };
+            self.event(s, "bus", text)?;
+        }
+        if let Some(o) = self.open.as_mut() {
+            o.last_bus = Some((states, s.bus_fault));
         }
         Ok(())
     }
@@ -630,6 +723,14 @@ impl McapRecorder {
             proto::BEARING_TRUTH,
             &scalar_schema(proto::BEARING_TRUTH, proto::truth_field_names(), ""),
         )?;
+        let bus_names: Vec<&str> = ["fault", "channels"]
+            .into_iter()
+            .chain(proto::bus_field_names().iter().map(String::as_str))
+            .collect();
+        let sb = schema(
+            proto::BUS_HEALTH,
+            &scalar_schema(proto::BUS_HEALTH, &bus_names, ""),
+        )?;
         let log_desc = proto::log_descriptor_set();
         let sl = w
             .add_schema(
@@ -670,6 +771,8 @@ impl McapRecorder {
             w.add_channel(st, "/plant/bearing_truth", msg_enc, &none)
                 .map_err(e)?,
             w.add_channel(sl, "/amb/log", msg_enc, &none).map_err(e)?,
+            w.add_channel(sb, "/bus/health", msg_enc, &none)
+                .map_err(e)?,
         ];
         let mut meta = BTreeMap::new();
         let i = &self.info;
@@ -713,6 +816,7 @@ impl McapRecorder {
             ch,
             seq: 0,
             last_state: None,
+            last_bus: None,
             samples: 0,
         });
         Ok(())
@@ -834,6 +938,35 @@ mod tests {
                 }
                 s.truth = Some([rolling, planetary]);
                 s.truth_bearings = 2;
+                // Two CAN channels from sample 5 on; channel 1 goes bus-off at 20
+                // (the fault with it), back at 30.
+                if i >= 5 {
+                    use crate::bus_health::{BusHealth, BusState, ChannelsHealth};
+                    let off = (20..30).contains(&i);
+                    let ch0 = BusHealth {
+                        tx_errors: i as u8,
+                        error_frames: 70_000 + i as u64,
+                        rx_overruns: 3,
+                        ..BusHealth::default()
+                    };
+                    let ch1 = BusHealth {
+                        state: if off {
+                            BusState::BusOff
+                        } else {
+                            BusState::ErrorActive
+                        },
+                        tx_errors: if off { 255 } else { 0 },
+                        rx_errors: 7,
+                        bus_off_count: (i >= 20) as u32,
+                        restarts: (i >= 30) as u32,
+                        tx_queue_full: 1 << 40,
+                        bus_errors: 12,
+                        controller_overflows: 2,
+                        ..BusHealth::default()
+                    };
+                    s.bus = Some(ChannelsHealth::of(&[ch0, ch1]));
+                    s.bus_fault = off;
+                }
                 s
             })
             .collect()
@@ -914,6 +1047,10 @@ mod tests {
                         bits(&tr.roller_speed_rad_s[..u])
                     );
                 }
+            }
+            for (s, r) in samples.iter().zip(&rep.samples) {
+                assert_eq!(r.bus, s.bus, "{encoding:?} cycle {}", s.cycle);
+                assert_eq!(r.bus_fault, s.bus_fault);
             }
             let c = &rep.samples[3].commands;
             assert_eq!(c.len(), 1);
@@ -1002,6 +1139,17 @@ mod tests {
                 )),
                 "{logs:?}"
             );
+            for bus in [
+                "bus: channel 1 error-active -> bus-off (TX errors 255, RX errors 7)",
+                "bus: fault: the bus alarm's condition ([bus.faults])",
+                "bus: channel 1 bus-off -> error-active (TX errors 0, RX errors 7)",
+                "bus: fault over (the bus alarm stays latched until reset)",
+            ] {
+                assert!(
+                    logs.contains(&(LOG_WARNING as u64, bus.into(), "controller".into())),
+                    "{bus}: {logs:?}"
+                );
+            }
         }
     }
 }

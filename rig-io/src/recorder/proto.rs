@@ -29,6 +29,7 @@ pub const CONTROLLER_STATE: &str = "amb_hil.ControllerState";
 pub const EVENT: &str = "amb_hil.Event";
 pub const OPERATOR_COMMAND: &str = "amb_hil.OperatorCommand";
 pub const BEARING_TRUTH: &str = "amb_hil.BearingTruth";
+pub const BUS_HEALTH: &str = "amb_hil.BusHealth";
 /// Foxglove's well-known log message (its own `foxglove/Log.proto`, [`log_descriptor_set`]).
 pub const FOXGLOVE_LOG: &str = "foxglove.Log";
 
@@ -60,6 +61,34 @@ pub const TRUTH_QUANTITIES: [&str; 7] = [
 ];
 pub const TRUTH_TAG: u32 = 11;
 pub const TRUTH_FIELDS: usize = TRUTH_QUANTITIES.len() + 2 * super::sample::TRUTH_UNITS;
+
+/// `BusHealth` (`/bus/health`): `fault` (tag 3, 0/1: the controller's bus-fault input of
+/// the step), `channels` (4), then per CAN channel c the fields `ch<c>_<q>` for q in
+/// [`BUS_QUANTITIES`] (unsigned integers; `state` is the code of
+/// `rig_io::layout::BUS_STATE_VALUES`) from tag `BUS_TAG + c · BUS_QUANTITIES.len()`.
+pub const BUS_QUANTITIES: [&str; 10] = [
+    "state",
+    "tx_errors",
+    "rx_errors",
+    "error_frames",
+    "bus_errors",
+    "bus_offs",
+    "restarts",
+    "tx_queue_full",
+    "rx_overruns",
+    "controller_overflows",
+];
+pub const BUS_TAG: u32 = 5;
+
+/// The names of the per-channel `BusHealth` fields, in tag order (from [`BUS_TAG`]).
+pub fn bus_field_names() -> &'static [String] {
+    static NAMES: std::sync::LazyLock<Vec<String>> = std::sync::LazyLock::new(|| {
+        (0..crate::bus_health::MAX_CHANNELS)
+            .flat_map(|c| BUS_QUANTITIES.iter().map(move |q| format!("ch{c}_{q}")))
+            .collect()
+    });
+    &NAMES
+}
 
 /// The names of the `BearingTruth` fields, in tag order (bearing 0 from [`TRUTH_TAG`]).
 pub fn truth_field_names() -> &'static [String] {
@@ -375,6 +404,18 @@ pub fn descriptor_set() -> Vec<u8> {
             "BearingTruth",
             with(head(), doubles(truth_field_names(), TRUTH_TAG)),
         ),
+        message("BusHealth", {
+            let mut v = head();
+            v.push(field("fault", 3, F::U32));
+            v.push(field("channels", 4, F::U32));
+            v.extend(
+                bus_field_names()
+                    .iter()
+                    .zip(BUS_TAG..)
+                    .map(|(n, t)| field(n, t as i32, F::U64)),
+            );
+            v
+        }),
     ];
     FileDescriptorSet {
         file: vec![FileDescriptorProto {
@@ -518,6 +559,7 @@ mod tests {
             EVENT,
             OPERATOR_COMMAND,
             BEARING_TRUTH,
+            BUS_HEALTH,
         ] {
             assert!(names.iter().any(|x| x == n), "{n}: {names:?}");
         }

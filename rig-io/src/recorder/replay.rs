@@ -31,6 +31,11 @@ pub struct ReplaySample {
     pub current_meas_a: Vec<f64>,
     /// State name and enable mask, where the record has a state message this cycle.
     pub state: Option<(String, u8)>,
+    /// The bus health the link reported, per channel (`/bus/health`; `None` in a record
+    /// of a link without one). `since` is not recorded.
+    pub bus: Option<crate::bus_health::ChannelsHealth>,
+    /// The controller's bus-fault input of the step (false without `/bus/health`).
+    pub bus_fault: bool,
 }
 
 impl ReplaySample {
@@ -270,6 +275,49 @@ fn truth(data: &[u8], is_proto: bool) -> Result<TruthSample, String> {
     Ok(t)
 }
 
+/// A `/bus/health` message: its cycle, the fault flag and the channels.
+fn bus_health(
+    data: &[u8],
+    is_proto: bool,
+) -> Result<(u64, bool, crate::bus_health::ChannelsHealth), String> {
+    use crate::bus_health::{BusHealth, BusState, ChannelsHealth, MAX_CHANNELS};
+    let m = Fields::parse(data, is_proto)?;
+    let (_, cycle) = m.head()?;
+    let fault = need(m.u64("fault", 3), "fault")? != 0;
+    let n = need(m.u64("channels", 4), "channels")?;
+    if n > MAX_CHANNELS as u64 {
+        return Err(format!("`channels` {n}: at most {MAX_CHANNELS}"));
+    }
+    let names = proto::bus_field_names();
+    let nq = proto::BUS_QUANTITIES.len();
+    let mut hs = [BusHealth::default(); MAX_CHANNELS];
+    for (c, h) in hs.iter_mut().enumerate().take(n as usize) {
+        let q = |j: usize| {
+            let i = c * nq + j;
+            need(m.u64(&names[i], proto::BUS_TAG + i as u32), &names[i])
+        };
+        let small = |j: usize| -> Result<u8, String> {
+            u8::try_from(q(j)?).map_err(|_| format!("`{}` beyond 255", names[c * nq + j]))
+        };
+        let state = small(0)?;
+        *h = BusHealth {
+            state: BusState::from_code(state)
+                .ok_or_else(|| format!("`{}` {state}: not a bus state", names[c * nq]))?,
+            tx_errors: small(1)?,
+            rx_errors: small(2)?,
+            error_frames: q(3)?,
+            bus_errors: q(4)?,
+            bus_off_count: u32::try_from(q(5)?).unwrap_or(u32::MAX),
+            restarts: u32::try_from(q(6)?).unwrap_or(u32::MAX),
+            tx_queue_full: q(7)?,
+            rx_overruns: q(8)?,
+            controller_overflows: q(9)?,
+            since: None,
+        };
+    }
+    Ok((cycle, fault, ChannelsHealth::of(&hs[..n as usize])))
+}
+
 #[derive(serde::Deserialize)]
 struct Speed {
     cycle: u64,
@@ -389,6 +437,12 @@ pub fn read(buf: &[u8]) -> Result<Replay, ReadError> {
                     Some("/amb/commands") => {
                         let c = command(&data, is_proto).map_err(fail)?;
                         at(&mut by_cycle, c.cycle).commands.push(c);
+                    }
+                    Some("/bus/health") => {
+                        let (cycle, fault, h) = bus_health(&data, is_proto).map_err(fail)?;
+                        let s = at(&mut by_cycle, cycle);
+                        s.bus_fault = fault;
+                        s.bus = (h.channels > 0).then_some(h);
                     }
                     Some("/plant/bearing_truth") => {
                         truth.push(self::truth(&data, is_proto).map_err(fail)?);

@@ -3,6 +3,7 @@
 //! operator commands it received, the sample is every input of the controller's step,
 //! so that a record replays the controller exactly (`amb replay --controller`).
 
+use crate::bus_health::ChannelsHealth;
 use amb_controller::layout::{MAX_AXES, MAX_SENSOR_PLANES};
 use amb_controller::OperatorCommand;
 
@@ -98,6 +99,12 @@ pub struct RecordSample {
     pub truth: Option<[BearingTruth; TRUTH_BEARINGS]>,
     /// Bearings the truth covers.
     pub truth_bearings: u8,
+    /// The bus health the link reported before this step, per channel (SocketCAN;
+    /// `None` on links without a CAN controller).
+    pub bus: Option<ChannelsHealth>,
+    /// The controller's bus-fault input of this step (the bus alarm's condition: the
+    /// rig's `[bus.faults]` judgement of `bus`).
+    pub bus_fault: bool,
 }
 
 impl RecordSample {

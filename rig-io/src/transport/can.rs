@@ -10,11 +10,11 @@
 //! Every socket also receives the kernel's error frames (`CAN_RAW_ERR_FILTER`, all
 //! classes) and counts the frames its receive queue dropped (`SO_RXQ_OVFL`, read from
 //! each `recvmsg`'s control message); a full transmit queue (`ENOBUFS`, `EAGAIN`) is
-//! counted, never waited for. [`Bus::health`] gives the two channels' state merged
-//! ([`crate::bus_health`]).
+//! counted, never waited for. [`Bus::health`] gives each channel's state
+//! ([`crate::bus_health::ChannelsHealth`]).
 
 use crate::bus::{Bus, BusError};
-use crate::bus_health::{BusHealth, ErrorFrame, CAN_ERR_FLAG};
+use crate::bus_health::{BusHealth, ChannelsHealth, ErrorFrame, CAN_ERR_FLAG};
 use crate::frame::Frame;
 use crate::layout::Sender;
 use socketcan::{
@@ -313,11 +313,9 @@ impl Bus for CanBus {
         &self.name
     }
 
-    fn health(&self) -> Option<BusHealth> {
-        Some(match self.sockets.len() {
-            2 => self.health[0].merge(&self.health[1]),
-            _ => self.health[0],
-        })
+    fn health(&self) -> Option<ChannelsHealth> {
+        let n = self.sockets.len().min(self.health.len());
+        Some(ChannelsHealth::of(&self.health[..n]))
     }
 }
 

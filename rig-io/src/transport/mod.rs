@@ -103,7 +103,7 @@ impl Bus for AnyBus {
             AnyBus::Shm(b) => b.transport_loss(),
         }
     }
-    fn health(&self) -> Option<crate::bus_health::BusHealth> {
+    fn health(&self) -> Option<crate::bus_health::ChannelsHealth> {
         match self {
             AnyBus::Can(b) => b.health(),
             AnyBus::Shm(b) => b.health(),

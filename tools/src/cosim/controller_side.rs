@@ -25,7 +25,7 @@ use amb_controller::{
     Command, ConfigError, Controller, ControllerConfig, OperatorCommand, Refusal, SensorSample,
     State,
 };
-use rig_io::bus_health::{BusFault, BusFaultPolicy, BusHealth};
+use rig_io::bus_health::{BusFault, BusFaultPolicy, BusHealth, ChannelsHealth};
 use rig_io::codec::{Decoder, Encoder, Frames, RxStats, Shape};
 use rig_io::convert::{self, OperatorRequest};
 use rig_io::message::{AlarmMsg, Message, OperatorCmdMsg, SensorMsg};
@@ -155,9 +155,9 @@ pub struct ControllerSide {
     /// Last amplifier feedback: measured currents and enable mask.
     measured_a: [f64; 5],
     ended: Option<RunEnd>,
-    /// The bus as the link last reported it, the fault it showed, and how many times
-    /// it became faulty.
-    bus_health: Option<BusHealth>,
+    /// The bus as the link last reported it (per channel), the fault it showed, and how
+    /// many times it became faulty.
+    bus_health: Option<ChannelsHealth>,
     bus_fault: Option<BusFault>,
     bus_faults: u32,
 }
@@ -242,16 +242,21 @@ impl ControllerSide {
         })
     }
 
-    /// The link's report of its bus (`now`: since the bus was opened): judged by the
-    /// rig's `policy`, a fault raises the controller's bus alarm from the next step on
-    /// (its alarm action drops the rotor), and its end is reported; levitation waits
-    /// for the operator's reset. A line is written only when the fault starts or ends.
+    /// The link's report of its bus (`now`: since the bus was opened), one
+    /// [`BusHealth`] or one per channel: judged by the rig's `policy` on the channels
+    /// merged, a fault raises the controller's bus alarm from the next step on (its
+    /// alarm action drops the rotor), and its end is reported; levitation waits for the
+    /// operator's reset. A line is written only when the fault starts or ends. From now
+    /// on the heartbeat carries the health (`ControllerBusHealth`) and every record
+    /// sample its channels (`/bus/health`).
     pub fn note_bus_health(
         &mut self,
-        h: BusHealth,
+        channels: impl Into<ChannelsHealth>,
         policy: &BusFaultPolicy,
         now: std::time::Duration,
     ) {
+        let channels = channels.into();
+        let h = channels.merged();
         let fault = policy.judge(&h, now);
         let t = self.sample.time_s;
         match (self.bus_fault.is_some(), fault) {
@@ -269,13 +274,19 @@ impl ControllerSide {
             _ => {}
         }
         self.bus_fault = fault;
-        self.bus_health = Some(h);
+        self.bus_health = Some(channels);
         self.controller.set_bus_fault(fault.is_some());
     }
 
-    /// The bus as the link last reported it.
+    /// The bus as the link last reported it (its channels merged).
     pub fn bus_health(&self) -> Option<BusHealth> {
-        self.bus_health
+        self.bus_health.map(|c| c.merged())
+    }
+
+    /// The controller's bus-fault input without a link's report: `amb replay
+    /// --controller` feeds a record's `/bus/health` fault flag back through it.
+    pub fn set_bus_fault(&mut self, fault: bool) {
+        self.controller.set_bus_fault(fault);
     }
 
     pub fn controller(&self) -> &Controller {
@@ -351,7 +362,8 @@ impl ControllerSide {
         Ok(())
     }
 
-    /// The status heartbeat (with the last sample's speed).
+    /// The status heartbeat (with the last sample's speed), and the bus health when
+    /// the link reports it.
     pub fn heartbeat<E>(&mut self, out: &mut impl FnMut(&Frame) -> Result<(), E>) -> Result<(), E> {
         let c = self.controller.last_command();
         let mut m = convert::status_msg(c, self.speed, self.drop_counter);
@@ -359,7 +371,12 @@ impl ControllerSide {
             let st = r.status();
             st.overflows.load(Ordering::Relaxed) > 0 || st.write_errors.load(Ordering::Relaxed) > 0
         });
-        Self::send(&mut self.enc, &mut self.frames, &Message::Status(m), out)
+        Self::send(&mut self.enc, &mut self.frames, &Message::Status(m), out)?;
+        if let Some(h) = &self.bus_health {
+            let b = convert::bus_health_msg(h, self.bus_fault.is_some());
+            Self::send(&mut self.enc, &mut self.frames, &Message::BusHealth(b), out)?;
+        }
+        Ok(())
     }
 
     fn operator<E>(
@@ -533,6 +550,8 @@ impl ControllerSide {
                 armed: cmd.armed,
                 events,
                 alarm_raised: raised,
+                bus: self.bus_health,
+                bus_fault: self.bus_fault.is_some(),
                 ..RecordSample::default()
             };
             for e in cmd.events.events.iter() {
@@ -584,7 +603,7 @@ impl ControllerSide {
             end,
             compute_ns: self.compute_ns(),
             recorder: self.finish_recorder(),
-            bus_health: self.bus_health,
+            bus_health: self.bus_health(),
             bus_faults: self.bus_faults,
         }
     }
