@@ -654,6 +654,7 @@ fn burst_frames(rep: &load::LoadReport, ch: u8) -> u32 {
             &layout::COMMAND,
             &layout::AMP_STATUS,
             &layout::STATUS,
+            &layout::BUS_HEALTH,
         ]
         .iter()
         .find(|m| m.name == l.message)
@@ -1044,7 +1045,7 @@ mod tests {
         let r = check(&[v, v1], &BusProfile::default(), RATE).unwrap();
         assert!(r.ok, "{}", r.text());
         // The default two-channel FD profile at 10 kHz: the loads of `amb bus load`,
-        // 92.3 % and 80.2 % (above the 70 % warning).
+        // 92.3 % and 81.8 % (above the 70 % warning).
         assert_eq!(
             codes(&r, Severity::Warning),
             ["virtual", "load-high", "virtual", "load-high"]
@@ -1053,8 +1054,9 @@ mod tests {
         for (k, l) in r.loads.iter().enumerate() {
             assert_eq!(l.rates, "profile");
             assert_eq!(l.load, want.channel_load[k]);
-            // FD: sensor + amp status from the rig, command + status from the controller.
-            assert_eq!(l.burst_frames, 2);
+            // FD: sensor + amp status from the rig; command, status and bus health
+            // from the controller.
+            assert_eq!(l.burst_frames, [2, 3][k]);
         }
     }
 
@@ -1194,11 +1196,13 @@ mod tests {
             codes(&r, Severity::Error),
             ["classic-mtu", "bitrate", "data-bitrate"]
         );
-        // Against a classic 500 k profile at 200 Hz: carried, with warnings.
+        // Against a classic 500 k profile at 200 Hz, the heartbeat (with the bus
+        // health, 9 classic frames) every other cycle: carried, with warnings.
         let p = BusProfile {
             shape: Shape::Classic,
             nominal_bitrate: 5e5,
             channels: 1,
+            status_rate_hz: 100.0,
             ..BusProfile::default()
         };
         let r = check(std::slice::from_ref(&c), &p, 200.0).unwrap();

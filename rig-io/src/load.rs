@@ -129,10 +129,10 @@ impl LoadReport {
             },
             self.loop_rate_hz
         );
-        s.push_str("  message            ch  frames/s   µs/frame   load\n");
+        s.push_str("  message              ch  frames/s   µs/frame   load\n");
         for l in &self.lines {
             s.push_str(&format!(
-                "  {:<18} {:>2} {:>9.0} {:>10.2} {:>6.1} %\n",
+                "  {:<20} {:>2} {:>9.0} {:>10.2} {:>6.1} %\n",
                 l.message,
                 l.channel,
                 l.frames_per_s,

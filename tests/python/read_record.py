@@ -9,7 +9,9 @@ cycles and t_s of /amb/position, the largest truth force per bearing, the record
 operator commands (cycle, command, accepted), the metadata records, the attachment names, the
 encoding and name of every channel's schema, the topics with a field that is not a scalar
 (Foxglove plots scalars: there should be none but the log's timestamp) and the
-foxglove.Log messages (sec, nsec, level, message, name). Exit 2 when mcap is missing.
+foxglove.Log messages (sec, nsec, level, message, name), and of /bus/health the first
+message, the first with the fault set and the last (its integer fields). Exit 2 when
+mcap is missing.
 """
 import json
 import sys
@@ -75,6 +77,12 @@ with open(path, "rb") as f:
                 b += 1
         if schema.name == "foxglove.Log":
             out.setdefault("log", []).append([d["timestamp"]["sec"], d["timestamp"]["nsec"], d["level"], d["message"], d["name"], d["file"], d["line"]])
+        if ch.topic == "/bus/health":
+            b = {k: int(v) if k != "t_s" else v for k, v in d.items()}
+            out.setdefault("bus_health_first", b)
+            if b.get("fault"):
+                out.setdefault("bus_health_first_fault", b)
+            out["bus_health_last"] = b
         if ch.topic == "/amb/commands":
             out.setdefault("commands", []).append([d["cycle"], d["command"], d["accepted"]])
         if ch.topic == "/amb/position":

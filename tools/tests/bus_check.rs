@@ -179,7 +179,7 @@ fn real_can_fd_interfaces_at_the_profiles_rates_are_carried() {
         assert_eq!(v["loads"][k]["rates"], "interface");
         assert_eq!(v["loads"][k]["load"].as_f64(), Some(want.channel_load[k]));
     }
-    // 92.3 % and 80.2 %: warnings, no error.
+    // 92.3 % and 81.8 %: warnings, no error.
     let codes: Vec<&str> = v["findings"]
         .as_array()
         .unwrap()

@@ -461,7 +461,7 @@ fn bad_bus_input_is_refused_with_what_is_wrong() {
     let err = String::from_utf8_lossy(&o.stderr);
     assert_eq!(o.status.code(), Some(2), "{err}");
     assert!(
-        err.contains("172.5 %") && err.contains("at most 5757 Hz"),
+        err.contains("174.1 %") && err.contains("at most 5665 Hz"),
         "{err}"
     );
 }

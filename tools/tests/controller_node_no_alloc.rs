@@ -18,6 +18,7 @@ use amb_controller::OperatorCommand;
 use amb_tools::cosim::setup::controller_config;
 use amb_tools::rig_link::controller_node::{ControllerNode, ControllerOptions};
 use plant_model::RigConfig;
+use rig_io::bus_health::{BusHealth, ChannelsHealth};
 use rig_io::codec::{Decoder, Encoder, Frames, Shape};
 use rig_io::message::{Message, SensorMsg};
 use rig_io::transport::{self, AnyBus};
@@ -171,5 +172,15 @@ impl Bus for Counted {
     }
     fn name(&self) -> &str {
         self.inner.name()
+    }
+    /// A healthy two-channel report where the transport has none (shared memory): the
+    /// loop then polls it every receive and sends the bus-health frame with every
+    /// heartbeat, as on SocketCAN.
+    fn health(&self) -> Option<ChannelsHealth> {
+        Some(
+            self.inner
+                .health()
+                .unwrap_or_else(|| ChannelsHealth::of(&[BusHealth::default(); 2])),
+        )
     }
 }

@@ -3,7 +3,7 @@
 //! the controller's commands) and from the answers to its own commands.
 
 use plant_model::RigConfig;
-use rig_io::message::{AlarmMsg, Message, StatusMsg, AXES, PLANES};
+use rig_io::message::{AlarmMsg, BusHealthMsg, Message, StatusMsg, AXES, PLANES};
 use std::collections::VecDeque;
 use std::time::Instant;
 
@@ -168,6 +168,9 @@ pub struct Model {
     pub amp_enabled: u8,
     pub amp_timeout: bool,
     pub last_alarm: Option<AlarmMsg>,
+    /// The controller's last bus health (`ControllerBusHealth`; never on a link
+    /// without a CAN controller).
+    pub bus_health: Option<BusHealthMsg>,
     /// The last answer to one of this console's commands.
     pub last_answer: Option<LogLine>,
     /// What the console is running (a script line), if anything.
@@ -198,6 +201,7 @@ impl Model {
             amp_enabled: 0,
             amp_timeout: false,
             last_alarm: None,
+            bus_health: None,
             last_answer: None,
             busy: None,
             log: VecDeque::with_capacity(LOG_LINES),
@@ -293,8 +297,50 @@ impl Model {
                 );
                 self.last_alarm = Some(*a);
             }
+            Message::BusHealth(b) => {
+                let old = self.bus_health.unwrap_or_default();
+                let n = (b.channels as usize).min(b.channel.len());
+                let mut lines = Vec::new();
+                for (k, (c, name)) in b.channel[..n].iter().zip(self.bus.split('+')).enumerate() {
+                    let was = (k < old.channels as usize).then(|| old.channel[k].state);
+                    if was.is_some_and(|w| w != c.state) || (was.is_none() && c.state != 0) {
+                        lines.push(format!(
+                            "bus {name} {} (TX errors {}, RX errors {})",
+                            rig_io::convert::bus_state_name(c.state),
+                            c.tx_errors,
+                            c.rx_errors
+                        ));
+                    }
+                }
+                for l in lines {
+                    self.log(LogKind::Event, l);
+                }
+                if b.fault != old.fault {
+                    self.log(
+                        LogKind::Event,
+                        if b.fault {
+                            "bus fault: the controller's bus alarm"
+                        } else {
+                            "bus fault over (the alarm stays latched until reset)"
+                        },
+                    );
+                }
+                self.bus_health = Some(*b);
+            }
             _ => {}
         }
+    }
+
+    /// The header's bus line (`bus: vcan0 error-active TX 0 RX 0 | … overruns 0
+    /// txq-full 0 …`) and whether it needs the operator's eye (a channel not
+    /// error-active, or the fault); `None` before the controller reported bus health.
+    pub fn bus_line(&self) -> Option<(String, bool)> {
+        self.bus_health.map(|b| {
+            (
+                format!("bus: {}", rig_io::convert::bus_health_text(&b, &self.bus)),
+                rig_io::convert::bus_health_alarming(&b),
+            )
+        })
     }
 
     /// The name of control axis `k`.
@@ -325,6 +371,56 @@ impl Model {
 mod tests {
     use super::*;
     use rig_io::message::SensorMsg;
+
+    #[test]
+    fn a_bus_health_frame_updates_the_header_and_logs_the_change() {
+        use rig_io::bus_health::{BusHealth, BusState, ChannelsHealth};
+        use rig_io::codec::{Decoder, Encoder, Frames, Shape};
+        let mut m = Model::new("can0+can1", 16, None);
+        assert_eq!(m.bus_line(), None);
+        // As the controller sends it: encoded, then decoded from the frame.
+        let wire = |ch1: BusHealth, fault: bool| {
+            let h = ChannelsHealth::of(&[BusHealth::default(), ch1]);
+            let mut enc = Encoder::new(Shape::Fd);
+            let mut fr = Frames::new();
+            enc.encode(
+                &Message::BusHealth(rig_io::convert::bus_health_msg(&h, fault)),
+                &mut fr,
+            );
+            Decoder::new(Shape::Fd).decode(&fr[0]).unwrap().unwrap()
+        };
+        m.update(&wire(BusHealth::default(), false));
+        let (line, alarming) = m.bus_line().unwrap();
+        assert_eq!(
+            line,
+            "bus: can0 error-active TX 0 RX 0 | can1 error-active TX 0 RX 0 | error frames 0 overruns 0 txq-full 0 bus-offs 0"
+        );
+        assert!(!alarming);
+        assert!(m.log.is_empty());
+        let off = BusHealth {
+            state: BusState::BusOff,
+            tx_errors: 255,
+            error_frames: 4,
+            tx_queue_full: 9,
+            bus_off_count: 1,
+            ..BusHealth::default()
+        };
+        m.update(&wire(off, true));
+        let (line, alarming) = m.bus_line().unwrap();
+        assert_eq!(
+            line,
+            "bus: can0 error-active TX 0 RX 0 | can1 bus-off TX 255 RX 0 | error frames 4 overruns 0 txq-full 9 bus-offs 1 | FAULT"
+        );
+        assert!(alarming);
+        let log: Vec<&str> = m.log.iter().map(|l| l.text.as_str()).collect();
+        assert_eq!(
+            log,
+            [
+                "bus can1 bus-off (TX errors 255, RX errors 0)",
+                "bus fault: the controller's bus alarm"
+            ]
+        );
+    }
 
     #[test]
     fn the_ring_keeps_the_latest_points_in_order() {

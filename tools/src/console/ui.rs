@@ -1,4 +1,5 @@
-//! Drawing the console: a header (state, speed, armed, drop counter, alarms), an
+//! Drawing the console: a header (state, speed, armed, drop counter, alarms, the
+//! bus's health per CAN channel), an
 //! orbit per radial sensor plane with the backup clearance circle, the currents per
 //! axis, the log with the controller's answers and the command line.
 
@@ -22,7 +23,7 @@ const STALE_S: f64 = 1.0;
 /// Draw the whole screen.
 pub fn draw(f: &mut Frame, m: &Model, input: &LineEditor) {
     let [head, mid, log, cmd] = Layout::vertical([
-        Constraint::Length(4),
+        Constraint::Length(5),
         Constraint::Fill(3),
         Constraint::Fill(2),
         Constraint::Length(3),
@@ -129,7 +130,20 @@ fn header(f: &mut Frame, area: Rect, m: &Model) {
                 l2.push(Span::raw("  last: "));
                 l2.push(Span::styled(a.text.clone(), log_style(a.kind)));
             }
-            vec![Line::from(l1), Line::from(l2)]
+            let mut lines = vec![Line::from(l1), Line::from(l2)];
+            // The CAN channels' state, counters and losses (SocketCAN links only);
+            // highlighted when a channel is not error-active or the bus is faulty.
+            if let Some((text, alarming)) = m.bus_line() {
+                lines.push(Line::from(Span::styled(
+                    text,
+                    if alarming {
+                        bold.fg(Color::Red)
+                    } else {
+                        Style::default()
+                    },
+                )));
+            }
+            lines
         }
     };
     f.render_widget(Paragraph::new(lines).block(block), area);

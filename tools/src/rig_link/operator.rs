@@ -21,7 +21,7 @@
 use amb_controller::{BearingAxis, DropPattern, OperatorCommand, State};
 use rig_io::codec::{Decoder, Encoder, Frames, Shape};
 use rig_io::convert;
-use rig_io::message::{Message, OperatorAckMsg, StatusMsg};
+use rig_io::message::{BusHealthMsg, Message, OperatorAckMsg, StatusMsg};
 use rig_io::Bus;
 use std::time::{Duration, Instant};
 
@@ -298,6 +298,9 @@ pub struct Operator<B: Bus> {
     hooks: Option<Hooks>,
     /// Heartbeats received.
     beats: u64,
+    /// The controller's last bus health (SocketCAN links), and how many came.
+    pub bus_health: Option<BusHealthMsg>,
+    bus_beats: u64,
 }
 
 impl<B: Bus> Operator<B> {
@@ -320,6 +323,8 @@ impl<B: Bus> Operator<B> {
             controller_setpoint_rad_s: None,
             hooks: None,
             beats: 0,
+            bus_health: None,
+            bus_beats: 0,
         }
     }
 
@@ -362,6 +367,10 @@ impl<B: Bus> Operator<B> {
                 self.beats += 1;
             }
             Message::Command(c) => self.controller_setpoint_rad_s = Some(c.speed_setpoint_rad_s),
+            Message::BusHealth(b) => {
+                self.bus_health = Some(b);
+                self.bus_beats += 1;
+            }
             Message::Alarm(a) => {
                 // Bounded: a long session keeps the latest alarms.
                 if self.alarms.len() >= 256 {
@@ -543,9 +552,21 @@ impl<B: Bus> Operator<B> {
                 l
             }
             Step::Status => {
+                let b0 = self.bus_beats;
                 let st = self.fresh_status(Duration::from_secs(2))?;
+                // The bus health follows its heartbeat (on links that report it).
+                if self.bus_health.is_some() {
+                    let deadline = Instant::now() + Duration::from_millis(100);
+                    while self.bus_beats == b0 && Instant::now() < deadline {
+                        self.pump(Duration::from_millis(5), None)?;
+                    }
+                }
+                let bus = self
+                    .bus_health
+                    .map(|b| format!("; bus: {}", convert::bus_health_text(&b, self.bus.name())))
+                    .unwrap_or_default();
                 format!(
-                    "status: {}{}, {:.0} rpm, alarms {}, drops {}{}",
+                    "status: {}{}, {:.0} rpm, alarms {}, drops {}{}{bus}",
                     code_text(st.state),
                     if st.armed { " (armed)" } else { "" },
                     st.speed_rad_s / RPM,
