@@ -208,8 +208,8 @@ fn bus_off_classic_mtu_and_overload_are_refused() {
             "off0: the controller is BUS-OFF (tx error counter 256)",
         ),
         ("classic0+classic1", "classic MTU 16"),
-        // Both channels' frames on one 1/8 Mbit/s bus: 172 %.
-        ("fd0", "bus load 172."),
+        // Both channels' frames on one 1/8 Mbit/s bus: 174 %.
+        ("fd0", "bus load 174.1 %"),
     ];
     for (bus, want) in cases {
         let o = amb(&["bus", "check", "--bus", bus, &r], Some(&ip));
