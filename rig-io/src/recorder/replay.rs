@@ -494,3 +494,42 @@ pub fn read(buf: &[u8]) -> Result<Replay, ReadError> {
 pub fn sensor_stream(buf: &[u8]) -> Result<Vec<ReplaySample>, ReadError> {
     Ok(read(buf)?.samples)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A `/bus/health` message as JSON.
+    fn msg(extra: &str) -> Vec<u8> {
+        format!(r#"{{"t_s":0.5,"cycle":5000,"fault":1,"channels":1,{extra}}}"#).into_bytes()
+    }
+
+    const CH0: &str = r#""ch0_state":3,"ch0_tx_errors":255,"ch0_rx_errors":0,"ch0_error_frames":70000,"ch0_bus_errors":1,"ch0_bus_offs":1,"ch0_restarts":0,"ch0_tx_queue_full":2,"ch0_rx_overruns":0,"ch0_controller_overflows":0"#;
+
+    #[test]
+    fn a_bus_health_message_reads_back_or_is_refused_by_its_field() {
+        let (cycle, fault, h) = bus_health(&msg(CH0), false).unwrap();
+        assert_eq!((cycle, fault), (5000, true));
+        let c = h.channels()[0];
+        assert_eq!(c.state, crate::bus_health::BusState::BusOff);
+        assert_eq!(
+            (c.tx_errors, c.error_frames, c.tx_queue_full),
+            (255, 70_000, 2)
+        );
+        let bad = |from: &str, to: &str| bus_health(&msg(&CH0.replace(from, to)), false);
+        let e = bad(r#""ch0_state":3"#, r#""ch0_state":4"#).unwrap_err();
+        assert!(
+            e.contains("ch0_state") && e.contains("not a bus state"),
+            "{e}"
+        );
+        let e = bad(r#""ch0_tx_errors":255"#, r#""ch0_tx_errors":256"#).unwrap_err();
+        assert!(e.contains("ch0_tx_errors"), "{e}");
+        let e = bad(r#","ch0_restarts":0"#, "").unwrap_err();
+        assert!(e.contains("ch0_restarts") && e.contains("missing"), "{e}");
+        let three = String::from_utf8(msg(CH0))
+            .unwrap()
+            .replace(r#""channels":1"#, r#""channels":3"#);
+        let e = bus_health(three.as_bytes(), false).unwrap_err();
+        assert!(e.contains("channels"), "{e}");
+    }
+}
