@@ -131,6 +131,8 @@ fn a_bus_off_raises_the_alarm_drops_and_is_in_the_record() {
             fault_cycle.to_string(),
             "the record starts at the bus alarm's cycle: {meta}"
         );
+        // The alarm action's drop in the same cycle names the cause.
+        assert_eq!(meta["trigger_cause"], "drop", "{meta}");
         let first = &r["bus_health_first"];
         assert_eq!(first["channels"], 2, "{first}");
         assert_eq!(
