@@ -24,7 +24,8 @@
 #   9. the expander on a vendor's own layout (configs/can/mappings/expander-acme.toml):
 #      plant and controller levitate and drop it in lockstep, `amb bus dump` logs the
 #      frames (the host decodes them with cantools and the vendor's DBC).
-# Results land in OUT (default target/vcan-out); tools/tests/vcan_guest.rs asserts on
+# Steps 7-9 run in a second guest (results in OUT/faults). Results land in OUT
+# (default target/vcan-out); tools/tests/vcan_guest.rs asserts on
 # them. On a host whose kernel has vcan, run the same tests natively instead:
 #   sudo modprobe vcan; sudo ip link add vcan0 type vcan; sudo ip link add vcan1 type vcan
 #   sudo ip link set vcan0 up; sudo ip link set vcan1 up
@@ -117,6 +118,13 @@ echo "rc=$?" >> out/bus-check-down.err
 amb controller $RIG --bus vcan0+vcan1 --wait-rig 1 > out/ctrl-down.json 2> out/ctrl-down.err
 echo "rc=$?" >> out/ctrl-down.err
 ip link set vcan1 up
+echo guest done
+'
+# Steps 7-9 in a guest of their own (its own deadline; results in OUT/faults).
+scripts/vcan-guest.sh --out "$OUT/faults" --timeout "${VCAN_TIMEOUT:-600}" --bin "$AMB" \
+  --file "$STAGE/configs" --file "$STAGE/tests" -- '
+export AMB_ROOT=/work AMB_BIN=/bin/amb
+RIG=configs/rigs/expander.toml
 # 7. Bus faults as error frames (linux/can/error.h): class CRTL|CNT 0x20000204 with
 #    TX passive (data[1] 0x20) and TX errors 130 (data[6] 0x82); the same class with
 #    error-active (0x40) and counters 0; BUSOFF 0x20000040; RESTARTED|CRTL|CNT.

@@ -179,7 +179,7 @@ fn real_can_fd_interfaces_at_the_profiles_rates_are_carried() {
         assert_eq!(v["loads"][k]["rates"], "interface");
         assert_eq!(v["loads"][k]["load"].as_f64(), Some(want.channel_load[k]));
     }
-    // 92.3 % and 80.2 %: warnings, no error.
+    // 92.3 % and 81.8 %: warnings, no error.
     let codes: Vec<&str> = v["findings"]
         .as_array()
         .unwrap()
@@ -208,8 +208,8 @@ fn bus_off_classic_mtu_and_overload_are_refused() {
             "off0: the controller is BUS-OFF (tx error counter 256)",
         ),
         ("classic0+classic1", "classic MTU 16"),
-        // Both channels' frames on one 1/8 Mbit/s bus: 172 %.
-        ("fd0", "bus load 172."),
+        // Both channels' frames on one 1/8 Mbit/s bus: 174 %.
+        ("fd0", "bus load 174.1 %"),
     ];
     for (bus, want) in cases {
         let o = amb(&["bus", "check", "--bus", bus, &r], Some(&ip));

@@ -273,7 +273,7 @@ fn cantools_decode(dbc: &Path, frames: &[(&str, &rig_io::Frame)]) -> Vec<Value> 
 /// 7.–9.: bus faults as error frames, a flooded transmit queue, a vendor's layout.
 #[test]
 fn bus_faults_a_flooded_queue_and_a_vendor_layout_on_vcan() {
-    let dir = results();
+    let dir = results().join("faults");
 
     // 7. Error-passive for 0.5 s (> passive_timeout_s 0.1), then bus-off: two bus
     //    faults, the bus alarm, the rotor dropped and not lifted again although the
