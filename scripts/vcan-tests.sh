@@ -18,9 +18,9 @@
 #      from userspace to every socket with an error filter): error-passive for 0.5 s,
 #      back to error-active, bus-off, restarted; the levitated controller's reaction,
 #      its lines and its drop record;
-#   8. a flooded transmit queue: vcan1 made a 1 Mbit/s bus (tc tbf) and flooded by
-#      cangen, while the plant runs in real time and the controller answers every
-#      sample; the controller counts its TX-queue-full writes;
+#   8. a flooded transmit queue: vcan1 made a 100 kbit/s bus (tc tbf) that the
+#      command stream overflows, while the plant runs in real time and the controller
+#      answers every sample; the controller counts its TX-queue-full writes;
 #   9. the expander on a vendor's own layout (configs/can/mappings/expander-acme.toml):
 #      plant and controller levitate and drop it in lockstep, `amb bus dump` logs the
 #      frames (the host decodes them with cantools and the vendor's DBC).
@@ -158,15 +158,13 @@ kill -TERM $CT; wait $CT || true
 kill -TERM $PL; wait $PL || true
 mkdir -p out/rec-fault; cp /tmp/rec-fault/*.mcap out/rec-fault/ 2>/dev/null || true
 echo "fault run done"
-# 8. A flooded transmit queue: vcan1 at 1 Mbit/s (tbf), cangen keeping its queue full.
-/bin/tc qdisc add dev vcan1 root tbf rate 1mbit burst 2kb latency 2ms
-cangen vcan1 -g 0 -i -I 7FF -L 8 & CG=$!
-SCH=tests/fixtures/expander-bus-hold.toml
-amb controller $RIG --bus vcan0+vcan1 --scenario $SCH --no-bus-check --json > out/flood-ctrl.json 2> out/flood-ctrl.err & CT=$!
-amb plant $RIG --bus vcan0+vcan1 --clock realtime --scenario $SCH --json > out/flood-plant.json 2> out/flood-plant.err
+# 8. A flooded transmit queue: vcan1 made a 100 kbit/s bus (tbf) that the
+#    command stream (72-byte CAN FD frames at the loop rate) overflows.
+/bin/tc qdisc add dev vcan1 root tbf rate 100kbit burst 2kb latency 2ms
+amb controller $RIG --bus vcan0+vcan1 --scenario /tmp/hold-long.toml --no-bus-check --json > out/flood-ctrl.json 2> out/flood-ctrl.err & CT=$!
+amb plant $RIG --bus vcan0+vcan1 --clock realtime --scenario /tmp/hold-long.toml --duration 0.5 --json > out/flood-plant.json 2> out/flood-plant.err
 sleep 1
 kill -TERM $CT; wait $CT || true
-kill $CG
 /bin/tc -s qdisc show dev vcan1 > out/flood-tc.txt 2>&1
 /bin/tc qdisc del dev vcan1 root
 echo "flood run done"
@@ -175,11 +173,12 @@ cp $RIG configs/rigs/expander-mapped.toml
 echo "" >> configs/rigs/expander-mapped.toml
 echo "[bus]" >> configs/rigs/expander-mapped.toml
 echo "mapping = \"../can/mappings/expander-acme.toml\"" >> configs/rigs/expander-mapped.toml
+echo "amp_status_every = 20" >> configs/rigs/expander-mapped.toml
 cat > /tmp/mapped-drop.toml <<EOF
 [scenario]
 name = "mapped-drop"
 rig = "expander"
-duration_s = 1.0
+duration_s = 3.0
 seed = 3
 on_refusal = "stop"
 [initial]
@@ -193,6 +192,9 @@ do = "levitate"
 at = { state = "levitated", after_s = 0.3 }
 do = "drop"
 pattern = { kind = "all-axes" }
+[[steps]]
+at = { state = "landed", after_s = 0.1 }
+do = "end"
 EOF
 amb bus dump --bus vcan0+vcan1 --duration 120 --out out/mapped-dump.log 2> out/mapped-dump.err & D=$!
 sleep 0.5

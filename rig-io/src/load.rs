@@ -16,6 +16,7 @@
 //! samples to arbitration on the real bus, however well it runs on vcan.
 
 use crate::codec::Shape;
+use crate::foreign::mapping::{GroupKind, MappedFrame, Mapping};
 use crate::layout::{self, MessageLayout};
 
 /// Bits of one classic frame with 11-bit id and `n` data bytes, worst-case stuffing.
@@ -98,7 +99,7 @@ impl Default for BusProfile {
 /// One line of the load table.
 #[derive(Debug, Clone, PartialEq)]
 pub struct LoadLine {
-    pub message: &'static str,
+    pub message: String,
     pub channel: u8,
     pub frames_per_s: f64,
     pub us_per_frame: f64,
@@ -180,7 +181,18 @@ fn frame_time_s(p: &BusProfile, l: &MessageLayout) -> (f64, usize) {
 /// every `amp_status_every` cycles, status and bus health at `status_rate_hz`. Event frames (alarm,
 /// operator) are rare and not counted. Refused above 100 % on any channel.
 pub fn load(p: &BusProfile, loop_rate_hz: f64) -> Result<LoadReport, LoadError> {
-    let (rep, per_hz, fixed) = compute(p, loop_rate_hz)?;
+    load_mapped(p, loop_rate_hz, None)
+}
+
+/// [`load`] of a rig on its own layout: the mapped groups' foreign frames (each page
+/// of a multiplexed message a frame) in place of our sample, command and amplifier
+/// status; the rig's frames on the rig's channel, the commands on the controller's.
+pub fn load_mapped(
+    p: &BusProfile,
+    loop_rate_hz: f64,
+    mapping: Option<&Mapping>,
+) -> Result<LoadReport, LoadError> {
+    let (rep, per_hz, fixed) = compute(p, loop_rate_hz, mapping)?;
     if let Some((c, &l)) = rep.channel_load.iter().enumerate().find(|(_, &l)| l > 1.0) {
         let max_rate_hz = (0..per_hz.len())
             .map(|k| (1.0 - fixed[k]).max(0.0) / per_hz[k].max(1e-300))
@@ -199,13 +211,32 @@ pub fn load(p: &BusProfile, loop_rate_hz: f64) -> Result<LoadReport, LoadError> 
 /// checks that grade the load themselves ([`crate::link_check`]). A bad profile is
 /// still an error.
 pub fn report(p: &BusProfile, loop_rate_hz: f64) -> Result<LoadReport, LoadError> {
-    compute(p, loop_rate_hz).map(|(rep, _, _)| rep)
+    compute(p, loop_rate_hz, None).map(|(rep, _, _)| rep)
 }
 
 /// The report, and per channel the load per Hz of loop rate and the fixed-rate load.
 type Computed = (LoadReport, Vec<f64>, Vec<f64>);
 
-fn compute(p: &BusProfile, loop_rate_hz: f64) -> Result<Computed, LoadError> {
+/// Extra bits of a 29-bit identifier: the 18-bit extension, SRR and IDE, with their
+/// worst-case stuff bits (ISO 11898-1).
+const EXTENDED_ID_BITS: f64 = 20.0 + 5.0;
+
+/// One foreign frame's time on the bus, s.
+fn foreign_frame_time_s(p: &BusProfile, f: &MappedFrame) -> f64 {
+    let ext = if f.extended { EXTENDED_ID_BITS } else { 0.0 };
+    if f.fd {
+        let (a, d) = fd_frame_bits(f.length);
+        (a + ext) / p.nominal_bitrate + d / p.data_bitrate
+    } else {
+        (classic_frame_bits(f.length.min(8)) + ext) / p.nominal_bitrate
+    }
+}
+
+fn compute(
+    p: &BusProfile,
+    loop_rate_hz: f64,
+    mapping: Option<&Mapping>,
+) -> Result<Computed, LoadError> {
     let bad = |m: &str| Err(LoadError::Profile(m.to_string()));
     if !(p.nominal_bitrate > 0.0 && p.nominal_bitrate <= 1e6) {
         return bad("nominal_bitrate must be in (0, 1 Mbit/s] (ISO 11898-2 arbitration)");
@@ -244,7 +275,14 @@ fn compute(p: &BusProfile, loop_rate_hz: f64) -> Result<Computed, LoadError> {
     // Load at 1 Hz loop rate per channel (for the largest rate that fits).
     let mut per_hz = vec![0.0; p.channels as usize];
     let mut fixed = vec![0.0; p.channels as usize];
+    let mapped = |k: GroupKind| mapping.is_some_and(|m| m.maps(k));
     for (l, ch, rate) in traffic {
+        let replaced = (l.fd_id == layout::SENSOR.fd_id && mapped(GroupKind::Sensor))
+            || (l.fd_id == layout::COMMAND.fd_id && mapped(GroupKind::Command))
+            || (l.fd_id == layout::AMP_STATUS.fd_id && mapped(GroupKind::Status));
+        if replaced {
+            continue;
+        }
         let (t, n) = frame_time_s(p, l);
         let fps = rate * n as f64;
         let load = fps * t;
@@ -255,9 +293,27 @@ fn compute(p: &BusProfile, loop_rate_hz: f64) -> Result<Computed, LoadError> {
             per_hz[ch as usize] += load / loop_rate_hz;
         }
         lines.push(LoadLine {
-            message: l.name,
+            message: l.name.to_string(),
             channel: ch,
             frames_per_s: fps,
+            us_per_frame: t * 1e6,
+            load,
+        });
+    }
+    for f in mapping.map(|m| m.frames.as_slice()).unwrap_or(&[]) {
+        let (ch, rate) = match f.group {
+            GroupKind::Sensor => (rig_ch, loop_rate_hz),
+            GroupKind::Command => (ctrl_ch, loop_rate_hz),
+            GroupKind::Status => (rig_ch, loop_rate_hz / p.amp_status_every as f64),
+        };
+        let t = foreign_frame_time_s(p, f);
+        let load = rate * t;
+        channel_load[ch as usize] += load;
+        per_hz[ch as usize] += load / loop_rate_hz;
+        lines.push(LoadLine {
+            message: f.name.clone(),
+            channel: ch,
+            frames_per_s: rate,
             us_per_frame: t * 1e6,
             load,
         });

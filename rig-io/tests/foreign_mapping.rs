@@ -378,3 +378,42 @@ fn bad_mappings_name_what_is_wrong() {
     assert!(e.contains("missing.toml"), "{e}");
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn the_bus_load_counts_the_vendor_frames() {
+    use rig_io::load::{load_mapped, BusProfile, LoadError};
+    let map = mapping();
+    // Default profile: CAN FD at 1 / 8 Mbit/s, two channels, 10 kHz loop.
+    // SensorBlock (FD, 16 bytes): 34 nominal bits + 192 data bits (ISO 11898-1 with
+    // worst-case stuffing) = 58 µs, every period: 58 % of the rig's channel.
+    // AmpFeedback (classic, 8 bytes): 135 bits = 135 µs, two pages every 5th period:
+    // 54 % more: 112 %, refused.
+    let p = BusProfile::default();
+    match load_mapped(&p, 10_000.0, Some(&map)) {
+        Err(LoadError::Overload { load, channel, .. }) => {
+            assert_eq!(channel, 0);
+            assert!((load - 112.0).abs() < 1e-6, "{load}");
+        }
+        other => panic!("not refused: {other:?}"),
+    }
+    // Every 20th period: 58 % + 13.5 % = 71.5 %; our sample and status frames are
+    // not counted, the vendor's are.
+    let p = BusProfile {
+        amp_status_every: 20,
+        ..BusProfile::default()
+    };
+    let r = load_mapped(&p, 10_000.0, Some(&map)).expect("fits");
+    assert!((r.channel_load[0] - 0.715).abs() < 1e-9, "{}", r.table());
+    let names: Vec<&str> = r.lines.iter().map(|l| l.message.as_str()).collect();
+    for n in [
+        "SensorBlock",
+        "AmpDemand",
+        "AmpFeedback[0]",
+        "AmpFeedback[1]",
+    ] {
+        assert!(names.contains(&n), "{n} missing: {names:?}");
+    }
+    for n in ["SensorSample", "AmpCommand", "AmpStatus"] {
+        assert!(!names.contains(&n), "{n} still counted: {names:?}");
+    }
+}

@@ -308,24 +308,31 @@ fn rig_mapping(
     rig: &Path,
     loop_rate_hz: f64,
     file: &str,
-) -> Result<Option<std::sync::Arc<rig_io::foreign::mapping::Mapping>>, String> {
+) -> Result<RigMapping, String> {
     crate::cosim::setup::load_mapping(profile, rig, loop_rate_hz)
         .map_err(|e| format!("{file}: bus.mapping: {e}"))
 }
 
-/// Refuse a rig whose real bus (with the frame shape asked for) cannot carry its loop.
+/// The rig's own layout, resolved once.
+type RigMapping = Option<std::sync::Arc<rig_io::foreign::mapping::Mapping>>;
+
+/// Refuse a rig whose real bus (with the frame shape asked for, and the rig's own
+/// layout if it has one) cannot carry its loop.
 fn check_load(
     rig: &RigConfig,
+    rig_path: &Path,
     file: &str,
     loop_rate_hz: f64,
     shape: Option<ShapeArg>,
-) -> Result<BusProfile, String> {
+) -> Result<(BusProfile, RigMapping), String> {
     let mut p = bus_profile(rig, file)?;
     if let Some(s) = shape {
         p.shape = s.into();
     }
-    load::load(&p, loop_rate_hz).map_err(|e| format!("{file}: [bus]: {e}"))?;
-    Ok(p)
+    let mapping = rig_mapping(&p, rig_path, loop_rate_hz, file)?;
+    load::load_mapped(&p, loop_rate_hz, mapping.as_deref())
+        .map_err(|e| format!("{file}: [bus]: {e}"))?;
+    Ok((p, mapping))
 }
 
 fn load_faults(path: &Path) -> Result<FaultConfig, String> {
@@ -439,7 +446,7 @@ pub fn cmd_plant(a: &PlantArgs) -> Result<(), String> {
     signals::install();
     let (rig, text, file) = load_rig(&a.rig)?;
     let ctrl = crate::cosim::setup::controller_config(&rig, &file).map_err(|e| e.to_string())?;
-    let profile = check_load(&rig, &file, ctrl.loop_rate_hz, a.bus.shape)?;
+    let (profile, mapping) = check_load(&rig, &a.rig, &file, ctrl.loop_rate_hz, a.bus.shape)?;
     let sc = scenario_or_default(a.scenario.as_deref(), &rig)?;
     let opts = PlantOptions {
         clock: match a.clock {
@@ -456,7 +463,7 @@ pub fn cmd_plant(a: &PlantArgs) -> Result<(), String> {
         out: a.out.clone(),
         log_rate_hz: a.rate,
         truth: !a.no_truth,
-        mapping: rig_mapping(&profile, &a.rig, ctrl.loop_rate_hz, &file)?,
+        mapping,
     };
     if opts.duration_s.is_nan() || opts.duration_s <= 0.0 {
         return Err("--duration must be positive".into());
@@ -555,7 +562,7 @@ pub fn cmd_controller(a: &ControllerArgs) -> Result<(), CommandError> {
     signals::install();
     let (rig, _text, file) = load_rig(&a.rig)?;
     let ctrl = crate::cosim::setup::controller_config(&rig, &file).map_err(|e| e.to_string())?;
-    let profile = check_load(&rig, &file, ctrl.loop_rate_hz, a.bus.shape)?;
+    let (profile, mapping) = check_load(&rig, &a.rig, &file, ctrl.loop_rate_hz, a.bus.shape)?;
     if !a.no_bus_check {
         // The interfaces must carry the loop before the controller opens them.
         if let Some(r) = bus_check(&a.bus.bus, &profile, ctrl.loop_rate_hz)? {
@@ -591,7 +598,7 @@ pub fn cmd_controller(a: &ControllerArgs) -> Result<(), CommandError> {
         },
         lossless_record: a.record_lossless,
         bus_faults: profile.faults,
-        mapping: rig_mapping(&profile, &a.rig, ctrl.loop_rate_hz, &file)?,
+        mapping,
     };
     let bus = open(&a.bus, CONTROLLER_NODE)?;
     let node = ControllerNode::new(bus, &ctrl, sc.as_ref(), opts)?;
@@ -727,7 +734,8 @@ pub fn cmd_bus(c: &BusCmd) -> Result<(), String> {
             let ctrl =
                 crate::cosim::setup::controller_config(&cfg, &file).map_err(|e| e.to_string())?;
             let p = bus_profile(&cfg, &file)?;
-            match load::load(&p, ctrl.loop_rate_hz) {
+            let mapping = rig_mapping(&p, rig, ctrl.loop_rate_hz, &file)?;
+            match load::load_mapped(&p, ctrl.loop_rate_hz, mapping.as_deref()) {
                 Ok(r) => {
                     print!("{}", r.table());
                     Ok(())

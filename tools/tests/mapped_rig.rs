@@ -41,7 +41,10 @@ fn mapped_rig(dir: &Path, mapping: &Path) -> PathBuf {
     let p = dir.join("expander-mapped.toml");
     std::fs::write(
         &p,
-        format!("{text}\n[bus]\nmapping = \"{}\"\n", mapping.display()),
+        format!(
+            "{text}\n[bus]\nmapping = \"{}\"\namp_status_every = 20\n",
+            mapping.display()
+        ),
     )
     .expect("write rig");
     p

@@ -279,8 +279,7 @@ fn bus_faults_a_flooded_queue_and_a_vendor_layout_on_vcan() {
     //    faults, the bus alarm, the rotor dropped and not lifted again although the
     //    bus came back (error-active after the restart).
     let c = json(&dir, "fault-ctrl.json");
-    let err = read(&dir, "fault-ctrl.err");
-    assert_eq!(c["bus_faults"], 2, "{c}\n{err}");
+    assert_eq!(c["bus_faults"], 2, "{c}");
     assert!(
         c["alarms"].as_str().unwrap_or("").contains("bus fault"),
         "{c}"
@@ -294,27 +293,53 @@ fn bus_faults_a_flooded_queue_and_a_vendor_layout_on_vcan() {
         (Some(1), Some(1)),
         "{h}"
     );
-    for want in [
-        "bus: error-passive for",
-        "bus: bus-off",
-        "bus: back, error-active",
+    let lines = c["steps"].to_string();
+    for (want, n) in [
+        ("bus: error-passive for 0.1", 1),
+        ("bus: bus-off (TX errors", 1),
+        ("bus: back, error-active", 2),
     ] {
-        assert_eq!(
-            err.matches(want).count(),
-            if want.contains("back") { 2 } else { 1 },
-            "{want}: {err}"
-        );
+        assert_eq!(lines.matches(want).count(), n, "{want}: {lines}");
     }
-    let recs: Vec<_> = std::fs::read_dir(dir.join("rec-fault"))
-        .expect("rec-fault")
-        .filter_map(|e| e.ok())
-        .filter(|e| e.path().extension().is_some_and(|x| x == "mcap"))
-        .collect();
-    assert!(!recs.is_empty(), "the bus alarm started no record");
+    // The record the alarm started: its events and /bus/health, read by Python mcap.
+    let rec = dir.join("rec-fault/drop-000001.mcap");
+    let out = Command::new("python3")
+        .arg(root().join("tests/python/read_record.py"))
+        .arg(&rec)
+        .output()
+        .expect("python3 (pip install mcap mcap-protobuf-support)");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let r: Value = serde_json::from_slice(&out.stdout).expect("JSON");
+    let log = r["log"].to_string();
+    for want in [
+        "bus: channel 0 error-active -> error-passive (TX errors 130",
+        "alarm: bus fault",
+        "trigger: drop",
+        "bus: channel 0 error-active -> bus-off",
+        "bus: channel 0 bus-off -> error-active",
+    ] {
+        assert!(log.contains(want), "{want} not in the record's log: {log}");
+    }
+    let f = &r["bus_health_first_fault"];
+    assert_eq!(
+        (f["ch0_state"].as_u64(), f["ch0_tx_errors"].as_u64()),
+        (Some(2), Some(130)),
+        "{f}"
+    );
+    let l = &r["bus_health_last"];
+    assert_eq!(
+        (l["ch0_bus_offs"].as_u64(), l["ch0_restarts"].as_u64()),
+        (Some(1), Some(1)),
+        "{l}"
+    );
 
-    // 8. A 1 Mbit/s vcan1 kept full by cangen: the controller's writes find the queue
-    //    full and are counted, never waited for: it steps on every sample the real-time
-    //    plant sends (its cycles within 1 % of the plant's).
+    // 8. A 100 kbit/s vcan1 the command stream overflows: the controller's writes find
+    //    the queue full and are counted, never waited for: it steps on every sample the
+    //    real-time plant sends (its cycles within 1 % of the plant's).
     let fc = json(&dir, "flood-ctrl.json");
     let fp = json(&dir, "flood-plant.json");
     let full = fc["bus_health"]["tx_queue_full"].as_u64().unwrap_or(0);
@@ -323,16 +348,30 @@ fn bus_faults_a_flooded_queue_and_a_vendor_layout_on_vcan() {
         fc["cycles"].as_f64().unwrap(),
         fp["cycles"].as_f64().unwrap(),
     );
-    assert!(pc > 20_000.0, "the plant ran {pc} cycles: {fp}");
+    assert!(pc > 4_000.0, "the plant ran {pc} cycles: {fp}");
     assert!(cc >= 0.99 * pc, "controller {cc} of {pc} cycles: {fc}");
+    // The kernel's own count of the frames its full queue refused (tc -s: `dropped N`)
+    // is the controller's count, but for the frames of other senders on vcan1.
     let tc = read(&dir, "flood-tc.txt");
-    assert!(tc.contains("dropped") && tc.contains("tbf"), "{tc}");
+    let dropped: u64 = tc
+        .split("dropped ")
+        .nth(1)
+        .and_then(|t| t.split(|c: char| !c.is_ascii_digit()).next())
+        .and_then(|n| n.parse().ok())
+        .unwrap_or_else(|| panic!("no drop count in {tc}"));
+    assert!(
+        full <= dropped && dropped - full <= 5 + dropped / 100,
+        "controller {full} vs qdisc {dropped} refused frames: {tc}"
+    );
 
     // 9. The vendor layout: lockstep levitation and drop, no sample lost or
     //    implausible, and the dump decoded by cantools with the vendor's DBC.
     let mc = json(&dir, "mapped-ctrl.json");
     let mp = json(&dir, "mapped-plant.json");
-    assert_eq!(mc["final_state"], "Dropped", "{mc}");
+    // Dropped all axes, landed, and the scenario's end step ended the run (its end
+    // command travels as our frame: the vendor layout has no signal for it).
+    assert_eq!(mc["final_state"], "Landed", "{mc}");
+    assert!(mc["steps"].to_string().contains("drop all-axes"), "{mc}");
     assert_eq!(
         (mc["rx_lost"].as_u64(), mc["rx_implausible"].as_u64()),
         (Some(0), Some(0)),
@@ -351,9 +390,11 @@ fn bus_faults_a_flooded_queue_and_a_vendor_layout_on_vcan() {
     let cycles = mp["cycles"].as_u64().unwrap() as usize;
     assert_eq!(of(0xC0).count(), cycles, "a SensorBlock per cycle");
     assert!(of(0xD0).count() + 1 >= cycles, "an AmpDemand per cycle");
+    // amp_status_every = 20 in the mapped rig's [bus] (the example's note).
+    let pages = of(0x1A0).count();
     assert!(
-        of(0x1A0).count() >= 2 * (cycles / 5),
-        "two AmpFeedback pages every 5th cycle"
+        pages >= 2 * (cycles / 20) && pages <= 2 * (cycles / 20 + 1),
+        "{pages} AmpFeedback pages in {cycles} cycles: two every 20th"
     );
     assert_eq!(
         of(layout::SENSOR.fd_id).count(),

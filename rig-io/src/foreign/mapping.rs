@@ -273,10 +273,26 @@ impl GroupKind {
     }
 }
 
+/// One foreign frame a group uses (a multiplexed message once per page), for the bus
+/// load and for documentation.
+#[derive(Debug, Clone, PartialEq)]
+pub struct MappedFrame {
+    pub group: GroupKind,
+    /// `Message`, or `Message[k]` for page k of a multiplexed one.
+    pub name: String,
+    pub id: u32,
+    pub extended: bool,
+    pub fd: bool,
+    /// Payload bytes (the DBC's length).
+    pub length: usize,
+}
+
 /// A rig's layout, resolved against its DBC.
 #[derive(Debug, Clone)]
 pub struct Mapping {
     groups: [Option<Group>; 3],
+    /// Every frame of every group.
+    pub frames: Vec<MappedFrame>,
     /// Where it came from (for messages).
     pub source: PathBuf,
     pub dbc_path: PathBuf,
@@ -660,8 +676,30 @@ impl Mapping {
         };
         let groups = [Some(s), Some(c), st];
         check_native_ids(dbc, shape)?;
+        let mut frames = Vec::new();
+        for (g, kind) in
+            groups
+                .iter()
+                .zip([GroupKind::Sensor, GroupKind::Command, GroupKind::Status])
+        {
+            for sl in g.iter().flat_map(|g| g.slots.iter()) {
+                let m = &dbc.messages[sl.message];
+                frames.push(MappedFrame {
+                    group: kind,
+                    name: match sl.mux {
+                        Some((_, v)) => format!("{}[{v}]", m.name),
+                        None => m.name.clone(),
+                    },
+                    id: sl.id,
+                    extended: sl.extended,
+                    fd: sl.fd,
+                    length: sl.length,
+                });
+            }
+        }
         Ok(Mapping {
             groups,
+            frames,
             source: PathBuf::new(),
             dbc_path: PathBuf::new(),
             period_s: b.period_s,
