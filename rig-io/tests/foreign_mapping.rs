@@ -417,3 +417,44 @@ fn the_bus_load_counts_the_vendor_frames() {
         assert!(!names.contains(&n), "{n} still counted: {names:?}");
     }
 }
+
+#[test]
+fn garbage_frames_on_the_vendor_ids_never_panic() {
+    let map = mapping();
+    let mut dec = Decoder::new(Shape::Fd).with_mapping(Some(map.clone()));
+    let mut plant = Decoder::new(Shape::Fd).with_mapping(Some(map.clone()));
+    let mut x: u64 = 0x9E37_79B9_7F4A_7C15;
+    let mut next = || {
+        x ^= x << 13;
+        x ^= x >> 7;
+        x ^= x << 17;
+        x
+    };
+    const LENS: [usize; 16] = [0, 1, 2, 3, 4, 5, 6, 7, 8, 12, 16, 20, 24, 32, 48, 64];
+    let mut refused = 0u64;
+    for k in 0..20_000u32 {
+        let id = [0xC0, 0xD0, 0x1A0][(next() % 3) as usize];
+        let fd = next() % 2 == 0;
+        let len = if fd {
+            LENS[(next() % 16) as usize]
+        } else {
+            (next() % 9) as usize
+        };
+        let d: Vec<u8> = (0..len).map(|_| next() as u8).collect();
+        let f = Frame::new(id, false, fd, &d).expect("frame");
+        plant.set_cycle_reference(k);
+        for r in [dec.decode(&f), plant.decode(&f)] {
+            if r.is_err() {
+                refused += 1;
+            }
+        }
+    }
+    assert!(
+        refused > 1000,
+        "short frames and bad CRCs are refused ({refused})"
+    );
+    // Still decodes a good sample afterwards (a counter gap, not a stuck state).
+    let mut enc = Encoder::new(Shape::Fd).with_mapping(Some(map));
+    let f = encode(&mut enc, Message::Sensor(sample(77)))[0];
+    assert!(matches!(dec.decode(&f), Ok(Some(Message::Sensor(_)))));
+}

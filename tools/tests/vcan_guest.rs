@@ -430,7 +430,7 @@ fn bus_faults_a_flooded_queue_and_a_vendor_layout_on_vcan() {
         "no levitated command among the decoded frames"
     );
     // The last command after the drop: every axis off.
-    let last = of(0xD0).last().expect("AmpDemand");
+    let last = of(0xD0).next_back().expect("AmpDemand");
     let v = &cantools_decode(&dbc, &[("AmpDemand", last)])[0];
     for s in ["En_DE_X", "En_DE_Y", "En_NDE_X", "En_NDE_Y"] {
         assert_eq!(v[s], 0.0, "{v}");

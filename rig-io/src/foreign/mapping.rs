@@ -947,7 +947,7 @@ impl MappedRx {
             let bits = cs.codec.field.length();
             let raw = cs.codec.field.get(d).unwrap_or(0) as u32;
             if let Some(prev) = st.counters[si] {
-                let m = if bits >= 32 { u64::MAX } else { 1u64 << bits };
+                let m = 1u64 << bits.min(32);
                 let delta = (raw as u64).wrapping_sub(prev as u64) % m;
                 if delta == 0 {
                     self.stats.repeated += 1;

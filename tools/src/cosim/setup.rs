@@ -42,7 +42,7 @@ pub enum SetupError {
         message: String,
     },
     #[error("{file}: bus.mapping: {0}", file = .1)]
-    Mapping(rig_io::foreign::mapping::MappingError, String),
+    Mapping(Box<rig_io::foreign::mapping::MappingError>, String),
     #[error("{file}: plant and controller disagree: {0}", file = .1)]
     Wiring(WiringError, String),
     #[error("scenario `{scenario}` is written for rig `{wanted}`, not `{rig}`")]
@@ -90,7 +90,7 @@ impl RigSetup {
         let controller = controller_config(&rig, &file)?;
         let bus = bus_profile(&rig, &file)?;
         let mapping = load_mapping(&bus, path, controller.loop_rate_hz)
-            .map_err(|e| SetupError::Mapping(e, file.clone()))?;
+            .map_err(|e| SetupError::Mapping(Box::new(e), file.clone()))?;
         let wiring = Wiring::new(&rig, &controller).map_err(|e| SetupError::Wiring(e, file))?;
         Ok(RigSetup {
             path: path.to_path_buf(),
