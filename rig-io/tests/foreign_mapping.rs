@@ -74,7 +74,7 @@ fn peer_decode(frames: &[(&str, &Frame)]) -> Value {
     serde_json::from_slice(&out.stdout).expect("JSON")
 }
 
-const RPM: f64 = std::f64::consts::PI / 30.0;
+const RPM: f64 = amb_units::RAD_S_PER_RPM;
 
 fn sample(cycle: u32) -> SensorMsg {
     SensorMsg {

@@ -310,7 +310,7 @@ pub fn unit_to_si(unit: &str) -> Option<f64> {
         "A" => 1.0,
         "mA" => 1e-3,
         "rad/s" => 1.0,
-        "rpm" | "1/min" | "min-1" => std::f64::consts::PI / 30.0,
+        "rpm" | "1/min" | "min-1" => amb_units::RAD_S_PER_RPM,
         "Hz" | "rps" => 2.0 * std::f64::consts::PI,
         "N m" | "Nm" | "N·m" => 1.0,
         "" => 1.0,
