@@ -20,6 +20,7 @@
 pub mod axis;
 pub mod config;
 pub mod controller;
+pub mod excitation;
 pub mod filters;
 pub mod layout;
 pub mod linear;
