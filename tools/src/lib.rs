@@ -31,6 +31,7 @@ pub mod plot;
 pub mod replay_controller;
 pub mod replay_severity;
 pub mod rig_link;
+pub mod sensitivity;
 pub mod severity;
 pub mod stability;
 pub mod stats;
