@@ -475,3 +475,78 @@ fn pedestals_are_modelled_and_decoupled_from_the_levitated_rotor() {
         assert!(m.share > 0.999, "{m:?}");
     }
 }
+
+/// The predicted sensitivity (ISO 14839-3, excitation at the controller's output) of
+/// one AMB axis of the symmetric rigid rotor against its closed form: the loop
+/// decouples into translation and tilt, each AMB axis taking part in both, so with the
+/// excitation w at AMB 0 alone, `V_out / w = 1 − C ki Σ_k φ_k0² / (M_k s² − Φ_k (ks −
+/// ki C))`, C = kp + kd s, M_k and φ the model's modal masses and shapes, Φ_k = Σ_i φ_ki².
+/// The peak over 1 Hz … 2 kHz agrees within 0.5 dB and 2 % in frequency (the discrete
+/// loop at 100 kHz adds the ZOH's half sample and the coil lag; measured: 0.06–0.11 dB
+/// higher, 8.7 / 1.5 / 16.3 dB at 65 / 101 / 41 Hz).
+#[test]
+fn predicted_sensitivity_matches_the_closed_form_of_a_pd_loop() {
+    use amb_tools::stability::{predicted_sensitivity, CheckOptions};
+    let cfg = symmetric_rigid_rig();
+    let plant = Plant::new(&cfg).unwrap();
+    let act = plant.actuator(0).unwrap();
+    let (ki, ks) = (act.ki_n_a(), act.ks_n_m());
+    let md = plant.modal();
+    let phi: Vec<f64> = cfg
+        .ambs
+        .iter()
+        .map(|a| md.translation_row(a.node)[1])
+        .collect();
+    let phi2: f64 = phi.iter().map(|p| p * p).sum();
+    let freqs: Vec<f64> = (0..2000)
+        .map(|k| 10f64.powf(k as f64 * 3.3 / 2000.0))
+        .collect();
+    for (kp, kd) in [(6250.0, 4.7), (8000.0, 12.0), (4500.0, 2.0)] {
+        let ctrl = symmetric_controller(kp, kd);
+        let s = predicted_sensitivity(&cfg, &ctrl, CheckOptions::at_speed(0.0), 0, &freqs)
+            .unwrap_or_else(|e| panic!("{e}"));
+        let closed = |f: f64| {
+            let w = 2.0 * PI * f;
+            // complex arithmetic on (re, im)
+            let c = (kp, kd * w);
+            let s2 = -w * w;
+            let mut sum = (0.0, 0.0);
+            for (mk, phik0, big_phi) in [(md.mass[0], 1.0, 2.0), (md.mass[1], phi[0], phi2)] {
+                // den = M s² − Φ (ks − ki C)
+                let den = (
+                    mk * s2 - big_phi * ks + big_phi * ki * c.0,
+                    big_phi * ki * c.1,
+                );
+                let n2 = den.0 * den.0 + den.1 * den.1;
+                let q = (phik0 * phik0 * den.0 / n2, -phik0 * phik0 * den.1 / n2);
+                sum = (sum.0 + q.0, sum.1 + q.1);
+            }
+            let cs = (
+                ki * (c.0 * sum.0 - c.1 * sum.1),
+                ki * (c.0 * sum.1 + c.1 * sum.0),
+            );
+            (1.0 - cs.0, -cs.1)
+        };
+        let db = |z: (f64, f64)| 20.0 * z.0.hypot(z.1).log10();
+        let (mut pk, mut pf) = (f64::NEG_INFINITY, 0.0);
+        let (mut ck, mut cf) = (f64::NEG_INFINITY, 0.0);
+        for (f, z) in freqs.iter().zip(&s) {
+            if db(*z) > pk {
+                (pk, pf) = (db(*z), *f);
+            }
+            let c = db(closed(*f));
+            if c > ck {
+                (ck, cf) = (c, *f);
+            }
+        }
+        eprintln!("kp {kp} kd {kd}: predicted peak {pk:.3} dB at {pf:.1} Hz, closed form {ck:.3} dB at {cf:.1} Hz");
+        assert!((pk - ck).abs() < 0.5, "kp {kp} kd {kd}: {pk} vs {ck} dB");
+        assert!(
+            (pf - cf).abs() < 0.02 * cf,
+            "kp {kp} kd {kd}: {pf} vs {cf} Hz"
+        );
+        // Above the loop's crossover the controller no longer answers: S → 1.
+        let last = db(*s.last().unwrap());
+        assert!(last.abs() < 1.0, "S at 2 kHz: {last} dB");
+    }
+}

@@ -397,15 +397,34 @@ struct Layout {
     n: usize,
 }
 
-/// The analysis without the verdict (also for unstable configurations).
-pub fn analyse(
+/// The closed loop as one discrete state space, with what the analyses read of it.
+struct Built {
+    lin: LinearController,
+    lp: LinearPlant,
+    /// Modal coordinates of the reduced rotor.
+    m: usize,
+    notes: Vec<String>,
+    /// Driven axes (plant inputs).
+    nu: usize,
+    np: usize,
+    lay: Layout,
+    delay_end: usize,
+    omega: f64,
+    /// Loop period, s.
+    t: f64,
+    /// The plant's ZOH input matrix (np × nu).
+    bd: DMatrix<f64>,
+    /// The controller's output per axis as a function of the closed-loop state.
+    vm: DMatrix<f64>,
+    acl: DMatrix<f64>,
+    cmd_len: usize,
+}
+
+fn build(
     cfg: &RigConfig,
     ctrl: &ControllerConfig,
-    opt: CheckOptions,
-) -> Result<StabilityReport, StabilityError> {
-    if !opt.speed_rad_s.is_finite() {
-        return Err(StabilityError::Speed(opt.speed_rad_s));
-    }
+    opt: &CheckOptions,
+) -> Result<Built, StabilityError> {
     let lin = LinearController::from_config(ctrl)?;
     let plant = Plant::new(cfg).map_err(|e| StabilityError::Plant(e.to_string()))?;
     let fe = RotorFe::from_config(cfg);
@@ -584,6 +603,103 @@ pub fn analyse(
         }
     }
 
+    Ok(Built {
+        lin,
+        lp,
+        m,
+        notes,
+        nu,
+        np,
+        lay,
+        delay_end,
+        omega,
+        t,
+        bd,
+        vm,
+        acl,
+        cmd_len,
+    })
+}
+
+/// The predicted sensitivity function of control axis `axis` (ISO 14839-3: the
+/// excitation added to the controller's output, S = V_out / E) at `freqs_hz`, from the
+/// same discrete closed loop the stability check builds: S(z) = 1 + C (zI − A)⁻¹ B with
+/// B where the excitation enters (the plant's input, or the first command-delay
+/// register) and C the controller's output. Returns (re, im) per frequency.
+pub fn predicted_sensitivity(
+    cfg: &RigConfig,
+    ctrl: &ControllerConfig,
+    opt: CheckOptions,
+    axis: usize,
+    freqs_hz: &[f64],
+) -> Result<Vec<(f64, f64)>, StabilityError> {
+    if !opt.speed_rad_s.is_finite() {
+        return Err(StabilityError::Speed(opt.speed_rad_s));
+    }
+    let b = build(cfg, ctrl, &opt)?;
+    if axis >= b.nu {
+        return Err(StabilityError::Mismatch(format!(
+            "axis {axis}: the controller drives {} radial axes",
+            b.nu
+        )));
+    }
+    let n = b.lay.n;
+    let mut bw = DVector::<Complex<f64>>::zeros(n);
+    if b.cmd_len == 0 {
+        for r in 0..b.np {
+            bw[r] = Complex::new(b.bd[(r, axis)], 0.0);
+        }
+    } else {
+        bw[b.lay.cmd[axis]] = Complex::new(1.0, 0.0);
+    }
+    let a: DMatrix<Complex<f64>> = b.acl.map(|x| Complex::new(-x, 0.0));
+    let mut out = Vec::with_capacity(freqs_hz.len());
+    for &f in freqs_hz {
+        let w = 2.0 * std::f64::consts::PI * f * b.t;
+        let z = Complex::new(w.cos(), w.sin());
+        let mut m = a.clone();
+        for i in 0..n {
+            m[(i, i)] += z;
+        }
+        let x = m.lu().solve(&bw).ok_or_else(|| {
+            StabilityError::Mismatch(format!(
+                "the closed loop has a pole on the unit circle at {f} Hz"
+            ))
+        })?;
+        let mut s = Complex::new(1.0, 0.0);
+        for c in 0..n {
+            s += x[c] * b.vm[(axis, c)];
+        }
+        out.push((s.re, s.im));
+    }
+    Ok(out)
+}
+
+/// The analysis without the verdict (also for unstable configurations).
+pub fn analyse(
+    cfg: &RigConfig,
+    ctrl: &ControllerConfig,
+    opt: CheckOptions,
+) -> Result<StabilityReport, StabilityError> {
+    if !opt.speed_rad_s.is_finite() {
+        return Err(StabilityError::Speed(opt.speed_rad_s));
+    }
+    let Built {
+        lin,
+        lp,
+        m,
+        notes,
+        nu,
+        np,
+        lay,
+        delay_end,
+        omega,
+        t,
+        acl,
+        cmd_len,
+        ..
+    } = build(cfg, ctrl, &opt)?;
+    let n = lay.n;
     // ---- Eigenvalues and their modes ----
     let eig = plant_model::modal::complex_eigenvalues(acl.clone(), "closed-loop")?;
     let acl_c: DMatrix<Complex<f64>> = acl.map(|x| Complex::new(x, 0.0));
