@@ -12,6 +12,7 @@
 
 use crate::axis::AxisController;
 use crate::config::{build, ConfigError, ControllerConfig};
+use crate::excitation::{Excitation, ExcitationError, ExcitationSpec};
 use crate::layout::{AxisLayout, AxisMask, AXIAL_AXIS, MAX_AXES, MAX_SENSOR_PLANES};
 use crate::supervisor::{
     AlarmFlags, Event, EventLog, OperatorCommand, Refusal, State, Supervisor, SupervisorInput,
@@ -81,6 +82,9 @@ pub struct Command {
     pub setpoint_m: [f64; MAX_AXES],
     /// Axes whose current was limited this cycle.
     pub saturated: AxisMask,
+    /// The excitation added this cycle at the summing point behind the controller (ISO
+    /// 14839-3), A, and its axis: `current_a[axis]` is the controller's output plus it.
+    pub excitation: Option<(usize, f64)>,
 }
 
 impl Default for Command {
@@ -101,6 +105,7 @@ impl Default for Command {
             position_m: [0.0; MAX_AXES],
             setpoint_m: [0.0; MAX_AXES],
             saturated: AxisMask::NONE,
+            excitation: None,
         }
     }
 }
@@ -116,7 +121,25 @@ pub struct Controller {
     watchdog: Watchdog,
     /// The link reports a bus fault (bus-off, error-passive too long).
     bus_fault: bool,
+    /// A sensitivity measurement's excitation, while it runs.
+    excitation: Option<Excitation>,
     out: Command,
+}
+
+/// Largest excitation, as a share of the axis's current limit.
+pub const MAX_EXCITATION_SHARE: f64 = 0.25;
+
+/// Why an excitation was not started.
+#[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
+pub enum ExcitationRefusal {
+    #[error("the rotor is {0:?}: an excitation runs only levitated or spinning")]
+    NotLevitated(State),
+    #[error("axis {0} is not a controlled axis")]
+    NoAxis(usize),
+    #[error("another excitation is running")]
+    Busy,
+    #[error(transparent)]
+    Bad(#[from] ExcitationError),
 }
 
 impl Controller {
@@ -146,6 +169,7 @@ impl Controller {
             supervisor,
             watchdog: Watchdog::new(config.watchdog.max_consecutive_missed),
             bus_fault: false,
+            excitation: None,
             out: Command::default(),
         })
     }
@@ -158,6 +182,36 @@ impl Controller {
     /// fault is still there, since the next step latches it again).
     pub fn set_bus_fault(&mut self, fault: bool) {
         self.bus_fault = fault;
+    }
+
+    /// Start a sensitivity measurement's excitation on one axis: refused unless the
+    /// rotor is levitated or spinning, and above [`MAX_EXCITATION_SHARE`] of the axis's
+    /// current limit. It stops by itself at its end, and at once when the rotor leaves
+    /// levitation (a drop, an alarm) or the axis is disabled.
+    pub fn start_excitation(&mut self, spec: ExcitationSpec) -> Result<(), ExcitationRefusal> {
+        let state = self.supervisor.state();
+        if !matches!(state, State::Levitated | State::Spinning) {
+            return Err(ExcitationRefusal::NotLevitated(state));
+        }
+        if self.excitation.is_some() {
+            return Err(ExcitationRefusal::Busy);
+        }
+        let Some(Some(ax)) = self.axes.get(spec.axis) else {
+            return Err(ExcitationRefusal::NoAxis(spec.axis));
+        };
+        let max = MAX_EXCITATION_SHARE * ax.pid().gains().max_current_a;
+        self.excitation = Some(Excitation::new(spec, self.loop_rate_hz, max)?);
+        Ok(())
+    }
+
+    /// Stop the excitation (nothing when none runs).
+    pub fn stop_excitation(&mut self) {
+        self.excitation = None;
+    }
+
+    /// The running excitation.
+    pub fn excitation(&self) -> Option<&Excitation> {
+        self.excitation.as_ref()
     }
 
     /// An operator command, applied at once; its events come with the next step.
@@ -226,6 +280,25 @@ impl Controller {
                 }
                 None => 0.0,
             };
+        }
+
+        // The summing point behind the controller (ISO 14839-3): the excitation adds to
+        // the axis's output, within the axis's current limit.
+        out.excitation = None;
+        if let Some(exc) = &mut self.excitation {
+            let axis = exc.spec().axis;
+            let levitated = matches!(sup.state, State::Levitated | State::Spinning)
+                && sup.enable_mask.contains(axis);
+            match (levitated, exc.next_value()) {
+                (true, Some(e)) => {
+                    let limit = self.axes[axis]
+                        .as_ref()
+                        .map_or(0.0, |a| a.pid().gains().max_current_a);
+                    out.current_a[axis] = (out.current_a[axis] + e).clamp(-limit, limit);
+                    out.excitation = Some((axis, e));
+                }
+                _ => self.excitation = None,
+            }
         }
 
         out.cycle = input.cycle;

@@ -13,7 +13,7 @@
 //!   each snapped to a whole number of periods in a whole number of samples, held for
 //!   `settle_periods + measure_periods` periods.
 //!
-//! The loop calls [`Excitation::next`] once per cycle: no allocation, a few
+//! The loop calls [`Excitation::next_value`] once per cycle: no allocation, a few
 //! multiplications per line (each line is a rotating phasor, restarted exactly at every
 //! period so that rounding cannot drift).
 
@@ -298,14 +298,14 @@ impl Excitation {
 
     /// This cycle's excitation current, A; `None` once it is over.
     #[inline]
-    pub fn next(&mut self) -> Option<f64> {
+    pub fn next_value(&mut self) -> Option<f64> {
         if self.n >= self.total {
             return None;
         }
         let v = match self.spec.shape {
             Shape::Multisine { .. } => {
                 let n = self.segments[0].period_samples as u64;
-                if self.n % n == 0 {
+                if self.n.is_multiple_of(n) {
                     for p in self.phasors.iter_mut() {
                         p.now = p.start;
                     }
@@ -325,7 +325,7 @@ impl Excitation {
                     let end = s.first_cycle + u64::from(s.period_samples) * u64::from(s.periods);
                     if self.n < end {
                         let p = &mut self.phasors[j];
-                        if (self.n - start) % u64::from(s.period_samples) == 0 {
+                        if (self.n - start).is_multiple_of(u64::from(s.period_samples)) {
                             p.now = p.start;
                         }
                         v = p.amplitude * p.now.1;
@@ -379,7 +379,7 @@ mod tests {
         let mut e = Excitation::new(spec, 10_000.0, 0.5).unwrap();
         assert_eq!(e.lines().len(), 40);
         assert_eq!(e.total_cycles(), 15_000);
-        let x: Vec<f64> = std::iter::from_fn(|| e.next()).collect();
+        let x: Vec<f64> = std::iter::from_fn(|| e.next_value()).collect();
         assert_eq!(x.len(), 15_000);
         let peak = x.iter().fold(0.0f64, |m, v| m.max(v.abs()));
         assert!((peak - 0.2).abs() < 1e-9, "{peak}");
@@ -456,7 +456,7 @@ mod tests {
         // 10 Hz: 1000 samples a period; 1000 Hz: 10.
         assert_eq!((segs[0].period_samples, segs[4].period_samples), (1000, 10));
         assert_eq!(segs[0].first_cycle, 3000);
-        let x: Vec<f64> = std::iter::from_fn(|| e.next()).collect();
+        let x: Vec<f64> = std::iter::from_fn(|| e.next_value()).collect();
         let s = segs[2];
         let a = s.first_cycle as usize;
         let p = s.period_samples as usize;

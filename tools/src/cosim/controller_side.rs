@@ -299,6 +299,12 @@ impl ControllerSide {
         &self.controller
     }
 
+    /// The controller itself, for what an operator command does not reach yet (a
+    /// sensitivity measurement's excitation).
+    pub fn controller_mut(&mut self) -> &mut Controller {
+        &mut self.controller
+    }
+
     pub fn state(&self) -> State {
         self.controller.state()
     }

@@ -205,7 +205,7 @@ mod tests {
             let (mut x, mut xprev) = ([0.0f64; 2], 0.0);
             let (mut es, mut vs) = (Vec::new(), Vec::new());
             let mut seed = 0x2545_F491_4F6C_DD1Du64;
-            while let Some(e) = exc.next() {
+            while let Some(e) = exc.next_value() {
                 seed ^= seed << 13;
                 seed ^= seed >> 7;
                 seed ^= seed << 17;
