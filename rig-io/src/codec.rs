@@ -261,9 +261,8 @@ impl Decoder {
 
     fn decode_inner(&mut self, f: &Frame) -> Result<Option<Message>, DecodeError> {
         if let Some((map, rx)) = &mut self.mapped {
-            if map.is_foreign(f) {
-                let (lost, implausible) = (rx.stats.lost, rx.stats.implausible);
-                let r = rx.decode(map, f);
+            let (lost, implausible) = (rx.stats.lost, rx.stats.implausible);
+            if let Some(r) = rx.decode(map, f) {
                 self.stats.lost += rx.stats.lost - lost;
                 self.stats.implausible += rx.stats.implausible - implausible;
                 return match r {

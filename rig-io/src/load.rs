@@ -16,7 +16,7 @@
 //! samples to arbitration on the real bus, however well it runs on vcan.
 
 use crate::codec::Shape;
-use crate::foreign::mapping::{GroupKind, MappedFrame, Mapping};
+use crate::foreign::mapping::{GroupKind, Mapping};
 use crate::layout::{self, MessageLayout};
 
 /// Bits of one classic frame with 11-bit id and `n` data bytes, worst-case stuffing.
@@ -169,11 +169,20 @@ pub enum LoadError {
 
 fn frame_time_s(p: &BusProfile, l: &MessageLayout) -> (f64, usize) {
     match p.shape {
-        Shape::Classic => (classic_frame_bits(8) / p.nominal_bitrate, l.classic_parts()),
-        Shape::Fd => {
-            let (a, d) = fd_frame_bits(l.fd_len());
-            (a / p.nominal_bitrate + d / p.data_bitrate, 1)
-        }
+        Shape::Classic => (one_frame_s(p, false, 8, false), l.classic_parts()),
+        Shape::Fd => (one_frame_s(p, true, l.fd_len(), false), 1),
+    }
+}
+
+/// One frame's time on the bus of `p`, s: CAN FD (data phase at the data rate) or
+/// classic, `len` bytes, with an 11- or 29-bit identifier.
+fn one_frame_s(p: &BusProfile, fd: bool, len: usize, extended: bool) -> f64 {
+    let ext = if extended { EXTENDED_ID_BITS } else { 0.0 };
+    if fd {
+        let (a, d) = fd_frame_bits(len);
+        (a + ext) / p.nominal_bitrate + d / p.data_bitrate
+    } else {
+        (classic_frame_bits(len.min(8)) + ext) / p.nominal_bitrate
     }
 }
 
@@ -220,17 +229,6 @@ type Computed = (LoadReport, Vec<f64>, Vec<f64>);
 /// Extra bits of a 29-bit identifier: the 18-bit extension, SRR and IDE, with their
 /// worst-case stuff bits (ISO 11898-1).
 const EXTENDED_ID_BITS: f64 = 20.0 + 5.0;
-
-/// One foreign frame's time on the bus, s.
-fn foreign_frame_time_s(p: &BusProfile, f: &MappedFrame) -> f64 {
-    let ext = if f.extended { EXTENDED_ID_BITS } else { 0.0 };
-    if f.fd {
-        let (a, d) = fd_frame_bits(f.length);
-        (a + ext) / p.nominal_bitrate + d / p.data_bitrate
-    } else {
-        (classic_frame_bits(f.length.min(8)) + ext) / p.nominal_bitrate
-    }
-}
 
 fn compute(
     p: &BusProfile,
@@ -306,7 +304,7 @@ fn compute(
             GroupKind::Command => (ctrl_ch, loop_rate_hz),
             GroupKind::Status => (rig_ch, loop_rate_hz / p.amp_status_every as f64),
         };
-        let t = foreign_frame_time_s(p, f);
+        let t = one_frame_s(p, f.fd, f.length, f.extended);
         let load = rate * t;
         channel_load[ch as usize] += load;
         per_hz[ch as usize] += load / loop_rate_hz;

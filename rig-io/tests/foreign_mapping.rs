@@ -15,6 +15,7 @@
 //!
 //! cantools is required (scripts/test-all.sh installs it).
 
+use amb_units::rpm_to_rad_s;
 use rig_io::codec::{Decoder, Encoder, Frames, Shape};
 use rig_io::foreign::mapping::{Mapping, MappingError, MappingFile};
 use rig_io::foreign::Dbc;
@@ -74,13 +75,11 @@ fn peer_decode(frames: &[(&str, &Frame)]) -> Value {
     serde_json::from_slice(&out.stdout).expect("JSON")
 }
 
-const RPM: f64 = amb_units::RAD_S_PER_RPM;
-
 fn sample(cycle: u32) -> SensorMsg {
     SensorMsg {
         cycle,
         radial_m: [[12.345e-6, -61.27e-6], [-33.336e-6, 80.014e-6]],
-        speed_rad_s: 29_876.3 * RPM,
+        speed_rad_s: rpm_to_rad_s(29_876.3),
         radial_valid: [[true; 2]; 2],
         speed_valid: true,
         ..SensorMsg::default()
@@ -94,7 +93,7 @@ fn command(cycle: u32) -> CommandMsg {
         enable_mask: 0b1011,
         drive_enabled: true,
         brake_engaged: false,
-        speed_setpoint_rad_s: 30_000.0 * RPM,
+        speed_setpoint_rad_s: rpm_to_rad_s(30_000.0),
         ..CommandMsg::default()
     }
 }
@@ -216,7 +215,7 @@ fn round_trip_within_the_resolution() {
     near(
         got.speed_rad_s,
         sample(7).speed_rad_s,
-        0.25 * RPM,
+        rpm_to_rad_s(0.25),
         "speed rad/s",
     );
     assert!(
@@ -245,8 +244,8 @@ fn round_trip_within_the_resolution() {
     near(m.current_a[0], 1.2345, 0.00025, "current");
     near(
         m.speed_setpoint_rad_s,
-        30_000.0 * RPM,
-        0.5 * RPM,
+        rpm_to_rad_s(30_000.0),
+        rpm_to_rad_s(0.5),
         "setpoint",
     );
     // The co-simulation's last command has no foreign signal: it travels in ours.

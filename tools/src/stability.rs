@@ -404,12 +404,11 @@ struct Built {
     /// Modal coordinates of the reduced rotor.
     m: usize,
     notes: Vec<String>,
-    /// Driven axes (plant inputs).
-    nu: usize,
-    np: usize,
+    /// Where each block of the state starts (the plant's states: `lay.np`; the command
+    /// delay: `lay.cmd_len`); the driven axes are `lp.inputs()`, the speed
+    /// `lp.speed_rad_s`.
     lay: Layout,
     delay_end: usize,
-    omega: f64,
     /// Loop period, s.
     t: f64,
     /// The plant's ZOH input matrix (np × nu).
@@ -417,7 +416,6 @@ struct Built {
     /// The controller's output per axis as a function of the closed-loop state.
     vm: DMatrix<f64>,
     acl: DMatrix<f64>,
-    cmd_len: usize,
 }
 
 fn build(
@@ -425,6 +423,9 @@ fn build(
     ctrl: &ControllerConfig,
     opt: &CheckOptions,
 ) -> Result<Built, StabilityError> {
+    if !opt.speed_rad_s.is_finite() {
+        return Err(StabilityError::Speed(opt.speed_rad_s));
+    }
     let lin = LinearController::from_config(ctrl)?;
     let plant = Plant::new(cfg).map_err(|e| StabilityError::Plant(e.to_string()))?;
     let fe = RotorFe::from_config(cfg);
@@ -522,7 +523,6 @@ fn build(
     };
 
     // ---- The plant at the loop rate (zero-order hold) and its sensor readings ----
-    let omega = lp.speed_rad_s;
     let t = 1.0 / lin.loop_rate_hz;
     let (ad, bd) = lp.zoh(t);
     let cs = &lp.c;
@@ -608,16 +608,12 @@ fn build(
         lp,
         m,
         notes,
-        nu,
-        np,
         lay,
         delay_end,
-        omega,
         t,
         bd,
         vm,
         acl,
-        cmd_len,
     })
 }
 
@@ -633,20 +629,17 @@ pub fn predicted_sensitivity(
     axis: usize,
     freqs_hz: &[f64],
 ) -> Result<Vec<(f64, f64)>, StabilityError> {
-    if !opt.speed_rad_s.is_finite() {
-        return Err(StabilityError::Speed(opt.speed_rad_s));
-    }
     let b = build(cfg, ctrl, &opt)?;
-    if axis >= b.nu {
+    let nu = b.lp.inputs();
+    if axis >= nu {
         return Err(StabilityError::Mismatch(format!(
-            "axis {axis}: the controller drives {} radial axes",
-            b.nu
+            "axis {axis}: the controller drives {nu} radial axes"
         )));
     }
     let n = b.lay.n;
     let mut bw = DVector::<Complex<f64>>::zeros(n);
-    if b.cmd_len == 0 {
-        for r in 0..b.np {
+    if b.lay.cmd_len == 0 {
+        for r in 0..b.lay.np {
             bw[r] = Complex::new(b.bd[(r, axis)], 0.0);
         }
     } else {
@@ -681,25 +674,18 @@ pub fn analyse(
     ctrl: &ControllerConfig,
     opt: CheckOptions,
 ) -> Result<StabilityReport, StabilityError> {
-    if !opt.speed_rad_s.is_finite() {
-        return Err(StabilityError::Speed(opt.speed_rad_s));
-    }
     let Built {
         lin,
         lp,
         m,
         notes,
-        nu,
-        np,
         lay,
         delay_end,
-        omega,
         t,
         acl,
-        cmd_len,
         ..
     } = build(cfg, ctrl, &opt)?;
-    let n = lay.n;
+    let (n, np, nu, cmd_len, omega) = (lay.n, lay.np, lp.inputs(), lay.cmd_len, lp.speed_rad_s);
     // ---- Eigenvalues and their modes ----
     let eig = plant_model::modal::complex_eigenvalues(acl.clone(), "closed-loop")?;
     let acl_c: DMatrix<Complex<f64>> = acl.map(|x| Complex::new(x, 0.0));

@@ -719,14 +719,6 @@ impl Mapping {
                 .any(|s| s.id == f.id && s.extended == f.extended)
         })
     }
-
-    /// The foreign frames (id, extended, fd) a group uses, for docs and checks.
-    pub fn frames_of(&self, kind: GroupKind) -> Vec<(u32, bool, bool)> {
-        self.groups[kind.index()]
-            .iter()
-            .flat_map(|g| g.slots.iter().map(|s| (s.id, s.extended, s.fd)))
-            .collect()
-    }
 }
 
 impl Builder<'_> {
@@ -904,16 +896,21 @@ impl MappedRx {
         self.rx = Default::default();
     }
 
-    /// One frame. `Ok(None)`: not a mapped frame, or a group still incomplete.
-    pub fn decode(&mut self, map: &Mapping, f: &Frame) -> Result<Option<Mapped>, MappedError> {
+    /// One frame: `None` when it is not a mapped frame (ours, or another of the rig's);
+    /// `Some(Ok(None))` a group still incomplete.
+    pub fn decode(
+        &mut self,
+        map: &Mapping,
+        f: &Frame,
+    ) -> Option<Result<Option<Mapped>, MappedError>> {
         for (gi, g) in map.groups.iter().enumerate() {
             let Some(g) = g else { continue };
             let Some(si) = g.slots.iter().position(|s| s.matches(f)) else {
                 continue;
             };
-            return self.slot(map, gi, g, si, f);
+            return Some(self.slot(map, gi, g, si, f));
         }
-        Ok(None)
+        None
     }
 
     fn slot(
