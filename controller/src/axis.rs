@@ -72,6 +72,17 @@ impl AxisController {
         self.saturated
     }
 
+    /// New PID gains, state kept (see [`Pid::retune`]); the output limit follows.
+    pub fn retune(
+        &mut self,
+        g: crate::pid::PidGains,
+        sample_rate_hz: f64,
+    ) -> Result<(), crate::pid::PidError> {
+        self.pid.retune(g, sample_rate_hz)?;
+        self.max_current_a = g.max_current_a;
+        Ok(())
+    }
+
     pub fn pid(&self) -> &Pid {
         &self.pid
     }

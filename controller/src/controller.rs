@@ -14,6 +14,7 @@ use crate::axis::AxisController;
 use crate::config::{build, ConfigError, ControllerConfig};
 use crate::excitation::{Excitation, ExcitationError, ExcitationSpec};
 use crate::layout::{AxisLayout, AxisMask, AXIAL_AXIS, MAX_AXES, MAX_SENSOR_PLANES};
+use crate::pid::{Pid, PidError, PidGains};
 use crate::supervisor::{
     AlarmFlags, Event, EventLog, OperatorCommand, Refusal, State, Supervisor, SupervisorInput,
 };
@@ -123,7 +124,18 @@ pub struct Controller {
     bus_fault: bool,
     /// A sensitivity measurement's excitation, while it runs.
     excitation: Option<Excitation>,
+    /// A live gain change waiting for the next cycle boundary (double buffer).
+    pending_gains: Option<(usize, PidGains)>,
     out: Command,
+}
+
+/// Why a live gain change was refused.
+#[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
+pub enum GainRefusal {
+    #[error("axis {0} is not a controlled axis")]
+    NoAxis(usize),
+    #[error("axis {axis}: {source}")]
+    Invalid { axis: usize, source: PidError },
 }
 
 /// Largest excitation, as a share of the axis's current limit.
@@ -170,6 +182,7 @@ impl Controller {
             watchdog: Watchdog::new(config.watchdog.max_consecutive_missed),
             bus_fault: false,
             excitation: None,
+            pending_gains: None,
             out: Command::default(),
         })
     }
@@ -204,6 +217,26 @@ impl Controller {
         Ok(())
     }
 
+    /// Live gains for one axis's PID: checked now (as the configuration would be),
+    /// applied at the start of the next [`Controller::step`], so a cycle never runs
+    /// with half a change; a second request before then replaces the first. The PID's
+    /// state is kept (see [`crate::pid::Pid::retune`]). Whether the new set is stable
+    /// is the caller's check (the tools' linear closed loop), not the controller's.
+    pub fn request_gains(&mut self, axis: usize, gains: PidGains) -> Result<(), GainRefusal> {
+        if !matches!(self.axes.get(axis), Some(Some(_))) {
+            return Err(GainRefusal::NoAxis(axis));
+        }
+        Pid::new(gains, self.loop_rate_hz)
+            .map_err(|source| GainRefusal::Invalid { axis, source })?;
+        self.pending_gains = Some((axis, gains));
+        Ok(())
+    }
+
+    /// The gains of one axis's PID now in use.
+    pub fn gains(&self, axis: usize) -> Option<PidGains> {
+        self.axes.get(axis)?.as_ref().map(|a| *a.pid().gains())
+    }
+
     /// Stop the excitation (nothing when none runs).
     pub fn stop_excitation(&mut self) {
         self.excitation = None;
@@ -221,6 +254,13 @@ impl Controller {
 
     /// One loop period.
     pub fn step(&mut self, input: &SensorSample) -> &Command {
+        // The cycle boundary: a requested gain change takes effect here, whole.
+        if let Some((axis, g)) = self.pending_gains.take() {
+            if let Some(Some(ax)) = self.axes.get_mut(axis) {
+                // Checked when requested: the same gains at the same rate pass again.
+                let _ = ax.retune(g, self.loop_rate_hz);
+            }
+        }
         let out = &mut self.out;
         out.events.clear();
 

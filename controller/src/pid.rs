@@ -161,6 +161,20 @@ impl Pid {
         })
     }
 
+    /// New gains for a running PID (a live gain change, issue 18): the coefficients
+    /// are those of [`Pid::new`] with `g`, the state (integral, derivative, previous
+    /// error) is kept, so the output moves only by what the new gains make of the
+    /// present error. Refused, with the state untouched, when `g` is invalid.
+    pub fn retune(&mut self, g: PidGains, sample_rate_hz: f64) -> Result<(), PidError> {
+        let fresh = Pid::new(g, sample_rate_hz)?;
+        self.g = fresh.g;
+        self.ki_half_t = fresh.ki_half_t;
+        self.d_pole = fresh.d_pole;
+        self.d_gain = fresh.d_gain;
+        self.back_gain = fresh.back_gain;
+        Ok(())
+    }
+
     pub fn gains(&self) -> &PidGains {
         &self.g
     }

@@ -459,3 +459,62 @@ fn a_bus_fault_drops_and_levitation_waits_for_reset() {
     assert!(run.c.last_command().alarms.contains(AlarmFlags::BUS));
     assert!(run.c.command(Cmd::Arm).is_err());
 }
+
+/// A live kp change is applied whole at the next cycle boundary: the step after the
+/// request is the first with the new gain, and its output differs from an unchanged
+/// twin's by exactly Δkp times the error (the PID's state is kept, so nothing else
+/// moves); an invalid set is refused and changes nothing.
+#[test]
+fn a_live_kp_change_takes_effect_at_the_next_cycle_boundary() {
+    let mut cfg = fixture();
+    cfg.scenario = None;
+    let mut run = Run::new(&cfg);
+    run.c.command(Cmd::Arm).unwrap();
+    run.c.command(Cmd::Levitate).unwrap();
+    run.until(State::Levitated, 20_000);
+    run.cycles(2000);
+    let mut twin = run.c.clone();
+    let g0 = run.c.gains(0).unwrap();
+    let g1 = amb_controller::pid::PidGains {
+        kp_a_per_m: 1.2 * g0.kp_a_per_m,
+        ..g0
+    };
+    run.c.request_gains(0, g1).unwrap();
+    // Not yet: the request waits for the boundary.
+    assert_eq!(run.c.gains(0).unwrap().kp_a_per_m, g0.kp_a_per_m);
+    let s = run.rig.sample();
+    let changed = run.c.step(&s).current_a;
+    let same = twin.step(&s).current_a;
+    assert_eq!(run.c.gains(0).unwrap().kp_a_per_m, g1.kp_a_per_m);
+    // The proportional path's change, b·r − y with the setpoint weight b, goes through
+    // the filter sections' direct feedthrough (their b0) within this one step.
+    let cmd = run.c.last_command();
+    let e = g0.setpoint_weight_p * cmd.setpoint_m[0] - cmd.position_m[0];
+    let b0: f64 = run
+        .c
+        .axis(0)
+        .unwrap()
+        .sections()
+        .iter()
+        .map(|s| s.coefficients().0[0])
+        .product();
+    let want = (g1.kp_a_per_m - g0.kp_a_per_m) * e * b0;
+    assert!(
+        (changed[0] - same[0] - want).abs() < 1e-9 + 1e-6 * want.abs(),
+        "{} − {} vs {want}",
+        changed[0],
+        same[0]
+    );
+    for a in 1..4 {
+        assert_eq!(changed[a], same[a], "axis {a} unchanged");
+    }
+    // Invalid gains are refused and change nothing.
+    let bad = amb_controller::pid::PidGains {
+        kp_a_per_m: -1.0,
+        ..g0
+    };
+    assert!(run.c.request_gains(0, bad).is_err());
+    assert!(run.c.request_gains(9, g0).is_err());
+    run.cycles(1);
+    assert_eq!(run.c.gains(0).unwrap().kp_a_per_m, g1.kp_a_per_m);
+}
