@@ -629,24 +629,43 @@ pub fn predicted_sensitivity(
     axis: usize,
     freqs_hz: &[f64],
 ) -> Result<Vec<(f64, f64)>, StabilityError> {
+    let all = predicted_sensitivities(cfg, ctrl, opt, Some(axis), freqs_hz)?;
+    Ok(all.into_iter().next().unwrap_or_default())
+}
+
+/// [`predicted_sensitivity`] of one axis (`Some`) or of every radial control axis
+/// (`None`, one LU per frequency for all of them): per axis, (re, im) per frequency.
+pub fn predicted_sensitivities(
+    cfg: &RigConfig,
+    ctrl: &ControllerConfig,
+    opt: CheckOptions,
+    axis: Option<usize>,
+    freqs_hz: &[f64],
+) -> Result<Vec<Vec<(f64, f64)>>, StabilityError> {
     let b = build(cfg, ctrl, &opt)?;
     let nu = b.lp.inputs();
-    if axis >= nu {
-        return Err(StabilityError::Mismatch(format!(
-            "axis {axis}: the controller drives {nu} radial axes"
-        )));
-    }
-    let n = b.lay.n;
-    let mut bw = DVector::<Complex<f64>>::zeros(n);
-    if b.lay.cmd_len == 0 {
-        for r in 0..b.lay.np {
-            bw[r] = Complex::new(b.bd[(r, axis)], 0.0);
+    let axes: Vec<usize> = match axis {
+        Some(a) if a >= nu => {
+            return Err(StabilityError::Mismatch(format!(
+                "axis {a}: the controller drives {nu} radial axes"
+            )))
         }
-    } else {
-        bw[b.lay.cmd[axis]] = Complex::new(1.0, 0.0);
+        Some(a) => vec![a],
+        None => (0..nu).collect(),
+    };
+    let n = b.lay.n;
+    let mut bw = DMatrix::<Complex<f64>>::zeros(n, axes.len());
+    for (j, &ax) in axes.iter().enumerate() {
+        if b.lay.cmd_len == 0 {
+            for r in 0..b.lay.np {
+                bw[(r, j)] = Complex::new(b.bd[(r, ax)], 0.0);
+            }
+        } else {
+            bw[(b.lay.cmd[ax], j)] = Complex::new(1.0, 0.0);
+        }
     }
     let a: DMatrix<Complex<f64>> = b.acl.map(|x| Complex::new(-x, 0.0));
-    let mut out = Vec::with_capacity(freqs_hz.len());
+    let mut out = vec![Vec::with_capacity(freqs_hz.len()); axes.len()];
     for &f in freqs_hz {
         let w = 2.0 * std::f64::consts::PI * f * b.t;
         let z = Complex::new(w.cos(), w.sin());
@@ -659,11 +678,13 @@ pub fn predicted_sensitivity(
                 "the closed loop has a pole on the unit circle at {f} Hz"
             ))
         })?;
-        let mut s = Complex::new(1.0, 0.0);
-        for c in 0..n {
-            s += x[c] * b.vm[(axis, c)];
+        for (j, &ax) in axes.iter().enumerate() {
+            let mut s = Complex::new(1.0, 0.0);
+            for c in 0..n {
+                s += x[(c, j)] * b.vm[(ax, c)];
+            }
+            out[j].push((s.re, s.im));
         }
-        out.push((s.re, s.im));
     }
     Ok(out)
 }
