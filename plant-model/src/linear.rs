@@ -6,7 +6,8 @@
 //!
 //! **Operating point** ([`OperatingPoint`]): the rotor levitated at the centre and
 //! spinning at a held speed Ω, the amplifiers of the first `driven_ambs` AMBs under
-//! control; the rest of the rig as it is with those amplifiers off.
+//! control, carrying the weight with steady control currents; the rest of the rig as it
+//! is with those amplifiers off.
 //!
 //! **States** (in this order, see [`LinearPlant`] for where each block starts):
 //! - the reduced modal rotor of [`Plant::modal`] (the same retained modes, modal
@@ -15,8 +16,10 @@
 //! - per driven AMB the coil current of each of its two axes as a first-order lag
 //!   `i' = 2π f_bw (i_cmd − i)` (small signal: no slew or current limit); the
 //!   linearised magnetic force `F = ks x + ki i` along each actuator axis at the
-//!   actuator node (`ki`, `ks` of [`AmbActuator`](crate::AmbActuator) at the centre,
-//!   isotropic ks). For em-bias only the differential current `(i₊ − i₋)/2` carries
+//!   actuator node, at the static operating point ([`static_linearisations`]: at the
+//!   centre, with the steady control current that carries the axis's share of the
+//!   rotor's weight on a horizontal rig, so ks = 4k(i0² + i_s²)/g0³ grows with the
+//!   load and differs between the axes). For em-bias only the differential current `(i₊ − i₋)/2` carries
 //!   force at the centre; the common mode is a decoupled stable lag at −2π f_bw and is
 //!   not built;
 //! - per pedestal `x, y, ẋ, ẏ` with its mass, stiffness and damping. Levitated, the rotor
@@ -103,6 +106,50 @@ pub struct LinearPlant {
     pub sensor_delay_samples: Vec<usize>,
 }
 
+/// Each driven AMB axis linearised at the static operating point: the steady control
+/// current that holds its share of the rotor's weight at the centre (horizontal rigs;
+/// the rigid-rotor lever rule over two driven AMBs, equal shares otherwise; a vertical
+/// rig carries no radial weight), through the actuator's own force law
+/// ([`AmbActuator::linearise`](crate::AmbActuator::linearise) at x = 0).
+pub fn static_linearisations(
+    cfg: &RigConfig,
+    acts: &[&crate::AmbActuator],
+) -> Vec<[crate::Linearisation; 2]> {
+    let na = acts.len();
+    let fe = crate::rotor::RotorFe::from_config(cfg);
+    let weight_n = match cfg.rig.orientation {
+        crate::config::Orientation::Horizontal => fe.props.mass_kg * cfg.rig.gravity_m_s2,
+        crate::config::Orientation::Vertical => 0.0,
+    };
+    let shares: Vec<f64> = if na == 2 {
+        let (za, zb) = (fe.node_z[cfg.ambs[0].node], fe.node_z[cfg.ambs[1].node]);
+        if (zb - za).abs() > 1e-9 {
+            let sa = (zb - fe.props.cg_m) / (zb - za);
+            vec![sa, 1.0 - sa]
+        } else {
+            vec![0.5, 0.5]
+        }
+    } else {
+        vec![1.0 / na.max(1) as f64; na]
+    };
+    acts.iter()
+        .zip(&shares)
+        .map(|(act, share)| {
+            // The support force points up (+y): F = (0, share · W).
+            let f = [0.0, share * weight_n];
+            let mut out = [act.linearise(0.0, 0.0); 2];
+            for (k, o) in out.iter_mut().enumerate() {
+                let mut e = [0.0; 2];
+                e[k] = 1.0;
+                let d = act.from_axes(e);
+                let fk = d[0] * f[0] + d[1] * f[1];
+                *o = act.linearise(0.0, act.current_for_force_a(fk));
+            }
+            out
+        })
+        .collect()
+}
+
 impl LinearPlant {
     /// Linearise `plant`, built from `cfg` (`Plant::new(cfg)`), at `op`.
     pub fn levitated(
@@ -171,16 +218,38 @@ impl LinearPlant {
                 }
             }
         };
+        // The driven AMBs at the static operating point: each axis carries its share
+        // of the weight with a steady control current i_s, so that its stiffness is
+        // ks = 2k[(i0 + i_s)² + (i0 − i_s)²]/g0³ = 4k(i0² + i_s²)/g0³ and its ki
+        // 4k i0/g0² (both unless a magnet saturates), along the actuator axis.
+        let lins = static_linearisations(cfg, &acts);
         for (j, a) in cfg.ambs.iter().enumerate() {
             let row = md.translation_row(a.node);
-            let ks = if j < na {
-                // Enabled amplifier at the centre: ks = 4 k i0²/g0³ along both axes.
-                acts[j].ks_n_m()
-            } else {
-                match plant.actuator(j) {
-                    Some(act) => act.passive_stiffness_n_m(),
-                    None => a.passive_negative_stiffness_n_m,
+            if j < na {
+                // −Σ_k ks_k d_k d_kᵀ in the plant's (x, y), d_k the actuator axis k.
+                for (k, lin) in lins[j].iter().enumerate() {
+                    let mut e = [0.0; 2];
+                    e[k] = 1.0;
+                    let d = acts[j].from_axes(e);
+                    for p in 0..2 {
+                        for q in 0..2 {
+                            let kpq = -lin.ks_n_m * d[p] * d[q];
+                            if kpq == 0.0 {
+                                continue;
+                            }
+                            for i in 0..m {
+                                for jj in 0..m {
+                                    kk[(p * m + i, q * m + jj)] += kpq * row[i] * row[jj];
+                                }
+                            }
+                        }
+                    }
                 }
+                continue;
+            }
+            let ks = match plant.actuator(j) {
+                Some(act) => act.passive_stiffness_n_m(),
+                None => a.passive_negative_stiffness_n_m,
             };
             if ks != 0.0 {
                 add_spring(&mut kk, &row, -ks);
@@ -203,8 +272,8 @@ impl LinearPlant {
         }
         for (a, act) in acts.iter().enumerate() {
             let row = md.translation_row(cfg.ambs[a].node);
-            let ki = act.ki_n_a();
             for k in 0..2 {
+                let ki = lins[a][k].ki_n_a;
                 let mut e = [0.0; 2];
                 e[k] = 1.0;
                 let dir = act.from_axes(e);
@@ -327,6 +396,55 @@ mod tests {
         let cfg = RigConfig::load(&workspace_config("rigs/expander.toml")).unwrap();
         let plant = Plant::new(&cfg).unwrap();
         (cfg, plant)
+    }
+
+    /// The 9 t rotor (horizontal, 45° AMB axes) hangs in its AMBs with steady control
+    /// currents: the lever rule's share of the weight m g, resolved on the two axes
+    /// (sin 45° each), is ki i_s, and each axis's negative stiffness is
+    /// 4k(i0² + i_s²)/g0³, not the no-load 4k i0²/g0³; the currents hold the weight.
+    #[test]
+    fn the_weight_loads_the_ambs_operating_point() {
+        let cfg = RigConfig::load(&workspace_config("rigs/motor-9t.toml")).unwrap();
+        let plant = Plant::new(&cfg).unwrap();
+        let acts: Vec<&crate::AmbActuator> = (0..2).map(|a| plant.actuator(a).unwrap()).collect();
+        let lins = static_linearisations(&cfg, &acts);
+        let fe = crate::rotor::RotorFe::from_config(&cfg);
+        let w = fe.props.mass_kg * cfg.rig.gravity_m_s2;
+        assert!(fe.props.mass_kg > 8000.0, "{} kg", fe.props.mass_kg);
+        let (za, zb) = (fe.node_z[cfg.ambs[0].node], fe.node_z[cfg.ambs[1].node]);
+        let share = [
+            (zb - fe.props.cg_m) / (zb - za),
+            (fe.props.cg_m - za) / (zb - za),
+        ];
+        let mut up = 0.0;
+        for a in 0..2 {
+            let act = acts[a];
+            let ki0 = 4.0 * act.k * act.i0 / act.g0.powi(2);
+            let i_s = share[a] * w * std::f64::consts::FRAC_1_SQRT_2 / ki0;
+            assert!(i_s > 0.1 * act.i0, "AMB {a}: {i_s} A");
+            for k in 0..2 {
+                let ks = 4.0 * act.k * (act.i0 * act.i0 + i_s * i_s) / act.g0.powi(3);
+                let l = lins[a][k];
+                assert!(
+                    (l.ks_n_m / ks - 1.0).abs() < 1e-9,
+                    "AMB {a} axis {k}: {} vs {ks}",
+                    l.ks_n_m
+                );
+                assert!((l.ki_n_a / ki0 - 1.0).abs() < 1e-9);
+                up += l.ki_n_a * i_s * std::f64::consts::FRAC_1_SQRT_2;
+            }
+        }
+        assert!(
+            (up / w - 1.0).abs() < 1e-9,
+            "the currents hold {up} N of {w} N"
+        );
+        // A vertical rig carries no radial weight: no-load values.
+        let cfg = RigConfig::load(&workspace_config("rigs/flywheel-rig.toml")).unwrap();
+        let plant = Plant::new(&cfg).unwrap();
+        let acts: Vec<&crate::AmbActuator> = (0..2).map(|a| plant.actuator(a).unwrap()).collect();
+        for (a, l) in static_linearisations(&cfg, &acts).iter().enumerate() {
+            assert_eq!(l[0].ks_n_m, acts[a].ks_n_m());
+        }
     }
 
     #[test]

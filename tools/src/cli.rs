@@ -164,6 +164,9 @@ enum Cmd {
         #[arg(long)]
         no_plots: bool,
     },
+    /// Each radial axis's sensitivity function per ISO 14839-3, measured with the
+    /// controller's excitation in the co-simulated loop, against the linear prediction.
+    Sensitivity(crate::cmd_sensitivity::SensitivityArgs),
     /// Bus utilities: candump logs, playback, bus load, interface check, the DBC file.
     #[command(subcommand)]
     Bus(crate::cmd_bus::BusCmd),
@@ -302,6 +305,9 @@ pub fn main() -> ExitCode {
                     .then(|| plots.unwrap_or_else(|| crate::cmd_replay::default_plot_dir(&file))),
             ),
         },
+        Cmd::Sensitivity(a) => {
+            crate::cmd_sensitivity::cmd_sensitivity(&a).map_err(|e| e.to_string())
+        }
         Cmd::Plant(a) => crate::cmd_bus::cmd_plant(&a),
         // Exit 1 when it refuses the bus (its start check), 2 for bad input.
         Cmd::Controller(a) => run_time!(crate::cmd_bus::cmd_controller(&a)),

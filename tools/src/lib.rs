@@ -19,6 +19,7 @@ pub mod cmd_campaign;
 pub mod cmd_cluster;
 pub mod cmd_modes;
 pub mod cmd_replay;
+pub mod cmd_sensitivity;
 pub mod cmd_sim;
 pub mod cmd_validate;
 pub mod console;

@@ -1099,3 +1099,177 @@ fn draw_band_panel(
     }
     Ok(())
 }
+
+/// One line of a [`frequency_panels`] plot: `x_hz[i]`, `v[i]`; non-finite points are
+/// skipped. `markers`: a dot at every point (measured lines) besides the line.
+pub struct FreqSeries<'a> {
+    pub label: &'a str,
+    pub x_hz: &'a [f64],
+    pub v: &'a [f64],
+    pub markers: bool,
+}
+
+/// One panel of a [`frequency_panels`] plot; `y_range` fixes the y axis (coherence
+/// 0..1), `None` takes it from the data.
+pub struct FreqPanel<'a> {
+    pub title: &'a str,
+    pub y_label: &'a str,
+    pub y_range: Option<(f64, f64)>,
+    pub series: Vec<FreqSeries<'a>>,
+    /// Horizontal reference lines (value, label): the ISO 14839-3 zone limits.
+    pub references: Vec<(f64, &'a str)>,
+}
+
+/// Stacked panels over a shared logarithmic frequency axis from `x_range_hz.0` to
+/// `x_range_hz.1`: a sensitivity function's magnitude, phase and coherence.
+pub fn frequency_panels(
+    path: &Path,
+    title: &str,
+    x_range_hz: (f64, f64),
+    panels: &[FreqPanel<'_>],
+) -> Result<(), PlotError> {
+    let (lo, hi) = x_range_hz;
+    if !(lo.is_finite() && hi.is_finite() && lo > 0.0 && lo < hi) {
+        return Err(fail(path, format!("frequency range {lo}..{hi} Hz")));
+    }
+    if panels.is_empty() || panels.len() > MAX_PANELS {
+        return Err(fail(path, format!("{} panels", panels.len())));
+    }
+    for (i, panel) in panels.iter().enumerate() {
+        for s in &panel.series {
+            if s.x_hz.len() != s.v.len() {
+                return Err(fail(
+                    path,
+                    format!(
+                        "panel {i} ({}), series {}: {} frequencies but {} values",
+                        panel.title,
+                        s.label,
+                        s.x_hz.len(),
+                        s.v.len()
+                    ),
+                ));
+            }
+        }
+    }
+    let height = time_panels_height_px(panels.len());
+    render(path, TIME_WIDTH_PX, height, |root| {
+        let (top, rest) = root.split_vertically(TITLE_HEIGHT_PX);
+        draw_title(&top, title).map_err(|e| fail(path, e))?;
+        let areas = rest.split_evenly((panels.len(), 1));
+        for (k, (panel, area)) in panels.iter().zip(areas.iter()).enumerate() {
+            let last = k + 1 == panels.len();
+            draw_freq_panel(area, panel, (lo, hi), last).map_err(|e| fail(path, e))?;
+        }
+        Ok(())
+    })
+}
+
+fn draw_freq_panel(
+    area: &Area<'_>,
+    panel: &FreqPanel<'_>,
+    (lo, hi): (f64, f64),
+    last: bool,
+) -> Result<(), String> {
+    let finite: Vec<f64> = panel
+        .series
+        .iter()
+        .flat_map(|s| {
+            s.x_hz
+                .iter()
+                .zip(s.v)
+                .filter(|(x, v)| x.is_finite() && v.is_finite() && **x >= lo && **x <= hi)
+                .map(|(_, v)| *v)
+        })
+        .chain(panel.references.iter().map(|r| r.0))
+        .collect();
+    let (y0, y1) = match panel.y_range {
+        Some(r) => r,
+        None if finite.is_empty() => (-1.0, 1.0),
+        None => {
+            let a = finite.iter().copied().fold(f64::INFINITY, f64::min);
+            let b = finite.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+            let pad = ((b - a) * 0.05).max(1e-9);
+            (a - pad, b + pad)
+        }
+    };
+    let x_label_area = if last {
+        X_LABEL_AREA_PX + TIME_AXIS_DESC_HEIGHT_PX
+    } else {
+        X_LABEL_AREA_PX
+    };
+    let mut chart = ChartBuilder::on(area)
+        .caption(panel.title, (FONT, CAPTION_FONT_PX))
+        .margin_top(4)
+        .margin_bottom(4)
+        .margin_left(10)
+        .margin_right(30)
+        .x_label_area_size(x_label_area)
+        .y_label_area_size(Y_LABEL_AREA_PX)
+        .build_cartesian_2d((lo..hi).log_scale(), y0..y1)
+        .map_err(|e| e.to_string())?;
+    let y_fmt = |v: &f64| tick_label(*v, y1 - y0);
+    let x_fmt = |v: &f64| format!("{v:.0}");
+    let mut mesh = chart.configure_mesh();
+    mesh.y_desc(panel.y_label)
+        .x_label_formatter(&x_fmt)
+        .y_label_formatter(&y_fmt)
+        .max_light_lines(4)
+        .label_style((FONT, LABEL_FONT_PX))
+        .axis_desc_style((FONT, DESC_FONT_PX));
+    if last {
+        mesh.x_desc("f (Hz)");
+    }
+    mesh.draw().map_err(|e| e.to_string())?;
+    for (v, label) in &panel.references {
+        chart
+            .draw_series(std::iter::once(PathElement::new(
+                vec![(lo, *v), (hi, *v)],
+                rgb(REFERENCE_COLOUR).stroke_width(1),
+            )))
+            .map_err(|e| e.to_string())?;
+        chart
+            .draw_series(std::iter::once(Text::new(
+                label.to_string(),
+                (lo * 1.05, *v),
+                (FONT, LABEL_FONT_PX)
+                    .into_font()
+                    .color(&rgb(REFERENCE_COLOUR)),
+            )))
+            .map_err(|e| e.to_string())?;
+    }
+    for (k, s) in panel.series.iter().enumerate() {
+        let colour = rgb(SERIES_COLOURS[k % SERIES_COLOURS.len()]);
+        let pts: Vec<(f64, f64)> = s
+            .x_hz
+            .iter()
+            .zip(s.v)
+            .filter(|(x, v)| x.is_finite() && v.is_finite() && **x >= lo && **x <= hi)
+            .map(|(x, v)| (*x, v.clamp(y0, y1)))
+            .collect();
+        chart
+            .draw_series(LineSeries::new(pts.iter().copied(), colour.stroke_width(2)))
+            .map_err(|e| e.to_string())?
+            .label(s.label)
+            .legend(move |(x, y)| {
+                PathElement::new(vec![(x, y), (x + 20, y)], colour.stroke_width(2))
+            });
+        if s.markers {
+            chart
+                .draw_series(
+                    pts.iter()
+                        .map(|p| Circle::new(*p, MARKER_RADIUS_PX, colour.filled())),
+                )
+                .map_err(|e| e.to_string())?;
+        }
+    }
+    if panel.series.len() > 1 {
+        chart
+            .configure_series_labels()
+            .background_style(WHITE.mix(0.8))
+            .border_style(BLACK)
+            .label_font((FONT, LABEL_FONT_PX))
+            .draw()
+            .map_err(|e| e.to_string())?;
+    }
+    Ok(())
+}

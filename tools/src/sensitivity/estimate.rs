@@ -86,9 +86,39 @@ pub fn estimate(exc: &Excitation, e: &[f64], v_out: &[f64]) -> Result<Vec<Point>
             need: exc.total_cycles(),
         });
     }
+    estimate_after(exc, e, v_out, 0)
+}
+
+/// [`estimate`] leaving `skip_periods` more periods of each segment to settle (at
+/// most all but one): the loop's slowest decay may outlast the one settling period the
+/// excitation has.
+pub fn estimate_after(
+    exc: &Excitation,
+    e: &[f64],
+    v_out: &[f64],
+    skip_periods: u32,
+) -> Result<Vec<Point>, EstimateError> {
+    if e.len() != v_out.len() {
+        return Err(EstimateError::Lengths {
+            e: e.len(),
+            v: v_out.len(),
+        });
+    }
+    if (e.len() as u64) < exc.total_cycles() {
+        return Err(EstimateError::Short {
+            got: e.len(),
+            need: exc.total_cycles(),
+        });
+    }
     let mut out = Vec::new();
     for s in exc.segments() {
-        out.extend(segment(exc, s, e, v_out));
+        let k = skip_periods.min(s.periods.saturating_sub(1));
+        let s = Segment {
+            first_cycle: s.first_cycle + u64::from(k) * u64::from(s.period_samples),
+            periods: s.periods - k,
+            ..*s
+        };
+        out.extend(segment(exc, &s, e, v_out));
     }
     Ok(out)
 }

@@ -4,4 +4,6 @@
 //! peak and zone.
 
 pub mod estimate;
+pub mod measure;
+pub mod plot;
 pub mod predict;
