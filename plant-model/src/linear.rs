@@ -422,9 +422,8 @@ mod tests {
             let ki0 = 4.0 * act.k * act.i0 / act.g0.powi(2);
             let i_s = share[a] * w * std::f64::consts::FRAC_1_SQRT_2 / ki0;
             assert!(i_s > 0.1 * act.i0, "AMB {a}: {i_s} A");
-            for k in 0..2 {
+            for (k, l) in lins[a].iter().enumerate() {
                 let ks = 4.0 * act.k * (act.i0 * act.i0 + i_s * i_s) / act.g0.powi(3);
-                let l = lins[a][k];
                 assert!(
                     (l.ks_n_m / ks - 1.0).abs() < 1e-9,
                     "AMB {a} axis {k}: {} vs {ks}",

@@ -2,7 +2,7 @@
 //! measured per ISO 14839-3 in the co-simulated loop, against the linearised closed
 //! loop's prediction (docs/sensitivity.md).
 
-use crate::sensitivity::measure::{measure, AxisSensitivity, MeasureOptions};
+use crate::sensitivity::measure::{measure, measure_on_bus, AxisSensitivity, MeasureOptions};
 use crate::sensitivity::plot::plot_axis;
 use std::path::{Path, PathBuf};
 
@@ -62,6 +62,10 @@ pub struct SensitivityArgs {
     /// Sensor-noise seed.
     #[arg(long, default_value_t = 2)]
     pub seed: u64,
+    /// Measure as the controller on this bus (vcan0, can0+can1, shm:NAME) against the
+    /// rig there (`amb plant --bus … RIG` for a virtual one), instead of in-process.
+    #[arg(long)]
+    pub bus: Option<String>,
     /// Write one PNG per axis (magnitude, phase, coherence) into this folder.
     #[arg(long)]
     pub plots: Option<PathBuf>,
@@ -153,7 +157,16 @@ pub fn cmd_sensitivity(a: &SensitivityArgs) -> Result<(), SensitivityCliError> {
         min_coherence: a.min_coherence,
         seed: a.seed,
     };
-    let axes = measure(&setup, &o).map_err(|source| Arg::Measure {
+    let axes = match &a.bus {
+        None => measure(&setup, &o),
+        Some(spec) => {
+            let bus = rig_io::transport::BusSpec::parse(spec)
+                .and_then(|s| s.open(crate::cmd_bus::CONTROLLER_NODE))
+                .map_err(|e| Arg::Arg(format!("--bus {spec}: {e}")))?;
+            measure_on_bus(&setup, &o, bus)
+        }
+    }
+    .map_err(|source| Arg::Measure {
         file: a.rig.display().to_string(),
         source,
     })?;
@@ -176,17 +189,8 @@ pub fn cmd_sensitivity(a: &SensitivityArgs) -> Result<(), SensitivityCliError> {
         o.speed_rpm, o.band_hz.0, o.band_hz.1, o.lines, o.min_coherence
     );
     println!(
-        "{:>4}  {:<22} {:>9} {:>8} {:>4}   {:>9} {:>8} {:>4}   {:>7}  {}",
-        "axis",
-        "name",
-        "peak dB",
-        "at Hz",
-        "zone",
-        "pred. dB",
-        "at Hz",
-        "zone",
-        "max |Δ|",
-        "low coherence"
+        "{:>4}  {:<22} {:>9} {:>8} {:>4}   {:>9} {:>8} {:>4}   {:>7}  low coherence",
+        "axis", "name", "peak dB", "at Hz", "zone", "pred. dB", "at Hz", "zone", "max |Δ|",
     );
     for x in &axes {
         let low = if x.low_coherence_hz.is_empty() {

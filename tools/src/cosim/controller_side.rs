@@ -161,6 +161,8 @@ pub struct ControllerSide {
     /// Last amplifier feedback: measured currents and enable mask.
     measured_a: [f64; 5],
     ended: Option<RunEnd>,
+    /// An end asked for from outside ([`ControllerSide::end_run`]), for the next cycle.
+    end_requested: Option<RunEnd>,
     /// The bus as the link last reported it (per channel), the fault it showed, and how
     /// many times it became faulty.
     bus_health: Option<ChannelsHealth>,
@@ -195,6 +197,7 @@ impl Clone for ControllerSide {
             truth: self.truth,
             measured_a: self.measured_a,
             ended: self.ended,
+            end_requested: self.end_requested,
             bus_health: self.bus_health,
             bus_fault: self.bus_fault,
             bus_faults: self.bus_faults,
@@ -242,6 +245,7 @@ impl ControllerSide {
             truth: [(None, BearingTruth::default()); TRUTH_BEARINGS],
             measured_a: [0.0; 5],
             ended: None,
+            end_requested: None,
             bus_health: None,
             bus_fault: None,
             bus_faults: 0,
@@ -354,6 +358,14 @@ impl ControllerSide {
     /// How the scenario ended the run, if it did.
     pub fn ended(&self) -> Option<RunEnd> {
         self.ended
+    }
+
+    /// End the run as a scenario's `end` step does (the next command tells the rig),
+    /// when it has not ended already.
+    pub fn end_run(&mut self) {
+        if self.ended.is_none() {
+            self.end_requested = Some(RunEnd::ScenarioEnd);
+        }
     }
 
     /// An operator command now (before the next step), bypassing the bus.
@@ -500,8 +512,8 @@ impl ControllerSide {
     ) -> (Option<RunEnd>, u8) {
         self.speed = sample.speed_rad_s;
         self.notes.clear();
-        let mut end = None;
-        if let Some(script) = &mut self.script {
+        let mut end = self.end_requested.take();
+        if let (Some(script), None) = (&mut self.script, end) {
             end = script.apply(
                 &mut self.controller,
                 sample.time_s,

@@ -185,4 +185,9 @@ impl<B: Bus> ControllerNode<B> {
     pub fn state(&self) -> State {
         self.side.state()
     }
+
+    /// The controller side of the cycle (a measurement drives its excitation).
+    pub fn side_mut(&mut self) -> &mut ControllerSide {
+        &mut self.side
+    }
 }

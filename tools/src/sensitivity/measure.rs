@@ -15,9 +15,11 @@
 use super::estimate::{estimate_after, EstimateError, Point, Zone};
 use super::predict::{predict, Predicted};
 use crate::closed_loop::{ClosedLoop, ClosedLoopError, LinkConfig};
+use crate::cosim::controller_side::ControllerSide;
 use crate::cosim::scenario::ScenarioError;
 use crate::cosim::setup::RigSetup;
 use crate::cosim::Scenario;
+use crate::rig_link::controller_node::{ControllerNode, ControllerOptions};
 use crate::stability::StabilityError;
 use amb_controller::controller::ExcitationRefusal;
 use amb_controller::excitation::{Excitation, ExcitationSpec, Shape};
@@ -128,6 +130,8 @@ pub enum MeasureError {
     NoAxis { axis: usize, radial: usize },
     #[error("{0}")]
     Option(String),
+    #[error("bus: {0}")]
+    Bus(String),
     #[error("the rotor did not {what} (state {state:?} at t = {t_s:.2} s)")]
     NotReady {
         what: &'static str,
@@ -236,134 +240,314 @@ fn scenario(
     )?)
 }
 
-/// Measure in the co-simulated loop.
+/// Where a measurement is.
+#[derive(Debug)]
+enum Phase {
+    /// Lift-off (and the first settling) until `LIFT_S`.
+    Lift,
+    /// Spinning up: since when the speed has been held.
+    Spin {
+        held_since_s: Option<f64>,
+    },
+    /// Between two axes: the loop settles until then.
+    Gap {
+        until_s: f64,
+    },
+    /// One axis excited.
+    Exciting {
+        k: usize,
+        exc: Box<Excitation>,
+        e: Vec<f64>,
+        v: Vec<f64>,
+    },
+    Done,
+}
+
+/// Lift-off and settling before anything is excited, s.
+const LIFT_S: f64 = 0.8;
+/// The loop settles this long between two axes, s.
+const GAP_S: f64 = 0.1;
+/// The speed counts as reached within this share of the setpoint.
+const SPEED_TOLERANCE: f64 = 0.005;
+/// How long the speed must be held before the excitation starts, s.
+const SPEED_HOLD_S: f64 = 0.3;
+/// Longest spin-up allowed, s.
+const SPIN_ALLOW_S: f64 = 120.0;
+
+/// One measurement, driven cycle by cycle from the controller side of whatever link
+/// runs the loop (the in-process closed loop, or `amb controller`'s node on a bus):
+/// after each cycle [`Session::on_cycle`] looks at the controller side and starts the
+/// next excitation. Its decisions depend only on what the controller saw, so a
+/// lockstep bus and the in-process loop measure the same, to the bit.
+pub struct Session<'a> {
+    setup: &'a RigSetup,
+    o: MeasureOptions,
+    axes: Vec<(usize, String)>,
+    skip: u32,
+    total_periods: u32,
+    phase: Phase,
+    last_cycle: Option<u32>,
+    spin_deadline_s: f64,
+    raw: Vec<(usize, String, f64, Vec<Point>)>,
+}
+
+impl<'a> Session<'a> {
+    /// Check the options, plan the run; the scenario that lifts off (and spins) is for
+    /// the controller side to run.
+    pub fn new(
+        setup: &'a RigSetup,
+        o: &MeasureOptions,
+    ) -> Result<(Session<'a>, Scenario), MeasureError> {
+        o.check(setup)?;
+        let axes: Vec<(usize, String)> = radial_axes(setup)
+            .into_iter()
+            .filter(|(a, _)| o.axis.is_none_or(|x| x == *a))
+            .collect();
+        let period_s = o.period_s();
+        let skip = settle_extra_periods(setup, rpm_to_rad_s(o.speed_rpm), period_s)?;
+        let total_periods = o.periods + 1 + skip;
+        let per_axis_s = period_s * f64::from(total_periods) + 2.0 * GAP_S;
+        let spin_s = if o.speed_rpm > 0.0 { SPIN_ALLOW_S } else { 0.0 };
+        let duration_s = LIFT_S + spin_s + per_axis_s * axes.len() as f64 + 1.0;
+        let sc = scenario(setup, o, duration_s)?;
+        Ok((
+            Session {
+                setup,
+                o: o.clone(),
+                axes,
+                skip,
+                total_periods,
+                phase: Phase::Lift,
+                last_cycle: None,
+                spin_deadline_s: f64::INFINITY,
+                raw: Vec::new(),
+            },
+            sc,
+        ))
+    }
+
+    fn not_ready(what: &'static str, side: &ControllerSide) -> MeasureError {
+        MeasureError::NotReady {
+            what,
+            state: side.state(),
+            t_s: side.last_command().time_s,
+        }
+    }
+
+    /// After one cycle of the controller side: `true` once every axis is measured.
+    pub fn on_cycle(&mut self, side: &mut ControllerSide) -> Result<bool, MeasureError> {
+        let (cycle, t) = {
+            let c = side.last_command();
+            (c.cycle, c.time_s)
+        };
+        if self.last_cycle == Some(cycle) {
+            return Ok(matches!(self.phase, Phase::Done));
+        }
+        self.last_cycle = Some(cycle);
+        let state = side.state();
+        let levitated = matches!(state, State::Levitated | State::Spinning);
+        loop {
+            match &mut self.phase {
+                Phase::Lift => {
+                    if t < LIFT_S {
+                        return Ok(false);
+                    }
+                    if !levitated {
+                        return Err(Self::not_ready("lift off", side));
+                    }
+                    if self.o.speed_rpm > 0.0 {
+                        self.spin_deadline_s = t + SPIN_ALLOW_S;
+                        self.phase = Phase::Spin { held_since_s: None };
+                    } else {
+                        self.phase = Phase::Gap { until_s: t };
+                    }
+                }
+                Phase::Spin { held_since_s } => {
+                    let want = rpm_to_rad_s(self.o.speed_rpm);
+                    let w = side.speed_rad_s();
+                    if state == State::Spinning && (w - want).abs() <= SPEED_TOLERANCE * want {
+                        let since = *held_since_s.get_or_insert(t);
+                        if t - since >= SPEED_HOLD_S {
+                            self.phase = Phase::Gap { until_s: t };
+                            continue;
+                        }
+                    } else {
+                        *held_since_s = None;
+                    }
+                    if t >= self.spin_deadline_s || side.ended().is_some() {
+                        return Err(Self::not_ready("reach the speed", side));
+                    }
+                    return Ok(false);
+                }
+                Phase::Gap { until_s } => {
+                    if t < *until_s {
+                        return Ok(false);
+                    }
+                    if !levitated {
+                        return Err(Self::not_ready("stay levitated", side));
+                    }
+                    let k = self.raw.len();
+                    let Some(&(axis, _)) = self.axes.get(k) else {
+                        self.phase = Phase::Done;
+                        return Ok(true);
+                    };
+                    let amplitude_a = self
+                        .o
+                        .amplitude_a
+                        .unwrap_or(DEFAULT_AMPLITUDE_SHARE * setup_axis_limit(self.setup, axis));
+                    let spec = ExcitationSpec {
+                        axis,
+                        amplitude_a,
+                        shape: Shape::Multisine {
+                            start_hz: self.o.band_hz.0,
+                            stop_hz: self.o.band_hz.1,
+                            lines: self.o.lines,
+                            period_s: self.o.period_s(),
+                            periods: self.total_periods,
+                        },
+                    };
+                    side.controller_mut()
+                        .start_excitation(spec)
+                        .map_err(|source| MeasureError::Refused { axis, source })?;
+                    let Some(exc) = side.controller().excitation().cloned() else {
+                        return Err(Self::not_ready("accept the excitation", side));
+                    };
+                    let n = exc.total_cycles() as usize;
+                    self.phase = Phase::Exciting {
+                        k,
+                        exc: Box::new(exc),
+                        e: Vec::with_capacity(n),
+                        v: Vec::with_capacity(n),
+                    };
+                    return Ok(false);
+                }
+                Phase::Exciting { k, exc, e, v } => {
+                    let (axis, name) = self.axes[*k].clone();
+                    let c = side.last_command();
+                    if let Some((a, x)) = c.excitation {
+                        if a == axis {
+                            e.push(x);
+                            v.push(c.current_a[a]);
+                        }
+                    }
+                    if side.controller().excitation().is_some() {
+                        return Ok(false);
+                    }
+                    if (e.len() as u64) < exc.total_cycles() {
+                        return Err(Self::not_ready(
+                            "stay levitated through the excitation",
+                            side,
+                        ));
+                    }
+                    let pts = estimate_after(exc, e, v, self.skip)
+                        .map_err(|source| MeasureError::Estimate { axis, source })?;
+                    let amplitude_a = exc.spec().amplitude_a;
+                    self.raw.push((axis, name, amplitude_a, pts));
+                    self.phase = Phase::Gap { until_s: t + GAP_S };
+                    return Ok(false);
+                }
+                Phase::Done => return Ok(true),
+            }
+        }
+    }
+
+    /// The measured axes against the prediction at the measurement's speed.
+    pub fn finish(self) -> Result<Vec<AxisSensitivity>, MeasureError> {
+        let speed_rad_s = rpm_to_rad_s(self.o.speed_rpm);
+        let predicted = predict(
+            &self.setup.rig,
+            &self.setup.controller,
+            speed_rad_s,
+            None,
+            self.o.band_hz,
+            300,
+        )?;
+        let mut out = Vec::new();
+        for (axis, name, amplitude_a, pts) in self.raw {
+            let mut r = compare(
+                axis,
+                name,
+                &self.o,
+                amplitude_a,
+                pts,
+                &predicted[axis],
+                self.setup,
+                speed_rad_s,
+            )?;
+            r.settle_periods = 1 + self.skip;
+            out.push(r);
+        }
+        Ok(out)
+    }
+}
+
+/// Measure in the co-simulated loop (in one process, in lockstep).
 pub fn measure(setup: &RigSetup, o: &MeasureOptions) -> Result<Vec<AxisSensitivity>, MeasureError> {
-    o.check(setup)?;
-    let axes: Vec<(usize, String)> = radial_axes(setup)
-        .into_iter()
-        .filter(|(a, _)| o.axis.is_none_or(|x| x == *a))
-        .collect();
-    let period_s = o.period_s();
-    let speed_rad_s = rpm_to_rad_s(o.speed_rpm);
-    let skip = settle_extra_periods(setup, speed_rad_s, period_s)?;
-    let total_periods = o.periods + 1 + skip;
-    let per_axis_s = period_s * f64::from(total_periods) + 0.1;
-    // Spin-up: the drive's torque limit against the polar inertia is not known here;
-    // allow generously and check that the speed was reached.
-    let spin_allow_s = if o.speed_rpm > 0.0 { 120.0 } else { 0.0 };
-    let duration_s = 1.0 + spin_allow_s + per_axis_s * axes.len() as f64 + 1.0;
-    let sc = scenario(setup, o, duration_s)?;
+    let (mut s, sc) = Session::new(setup, o)?;
     let link = LinkConfig {
         bus: setup.bus.clone(),
         mapping: setup.mapping.clone(),
         ..LinkConfig::default()
     };
     let mut cl = ClosedLoop::with_link(&setup.rig, &setup.controller, &sc, &setup.file(), link)?;
+    // One cycle per call: run_until stops half a period before its time.
+    let cycle_s = 1.0 / setup.controller.loop_rate_hz;
     let mut none = |_: &_, _: &_, _: &_| Ok(());
-    cl.run_until(0.8, &mut none)?;
-    if !matches!(cl.controller().state(), State::Levitated | State::Spinning) {
-        return Err(MeasureError::NotReady {
-            what: "lift off",
-            state: cl.controller().state(),
-            t_s: cl.time_s(),
-        });
-    }
-    if o.speed_rpm > 0.0 {
-        let want = rpm_to_rad_s(o.speed_rpm);
-        let deadline = cl.time_s() + spin_allow_s;
-        loop {
-            let t = cl.time_s() + 0.05;
-            cl.run_until(t, &mut none)?;
-            let w = cl.plant().output().speed_rad_s;
-            if cl.controller().state() == State::Spinning && (w - want).abs() <= 0.005 * want {
-                break;
-            }
-            if cl.time_s() >= deadline || cl.ended().is_some() {
-                return Err(MeasureError::NotReady {
-                    what: "reach the speed",
-                    state: cl.controller().state(),
-                    t_s: cl.time_s(),
-                });
-            }
-        }
-        // The speed loop settles.
-        let t = cl.time_s() + 0.3;
+    loop {
+        let t = cl.time_s() + cycle_s;
         cl.run_until(t, &mut none)?;
-    }
-    let predicted = predict(
-        &setup.rig,
-        &setup.controller,
-        speed_rad_s,
-        None,
-        o.band_hz,
-        300,
-    )?;
-    let mut out = Vec::new();
-    for (axis, name) in axes {
-        let max_a = setup_axis_limit(setup, axis);
-        let amplitude_a = o.amplitude_a.unwrap_or(DEFAULT_AMPLITUDE_SHARE * max_a);
-        let spec = ExcitationSpec {
-            axis,
-            amplitude_a,
-            shape: Shape::Multisine {
-                start_hz: o.band_hz.0,
-                stop_hz: o.band_hz.1,
-                lines: o.lines,
-                period_s,
-                periods: total_periods,
-            },
-        };
-        {
+        let (_, c) = cl.sides();
+        if s.on_cycle(c)? {
+            break;
+        }
+        if cl.ended().is_some() {
             let (_, c) = cl.sides();
-            c.controller_mut()
-                .start_excitation(spec)
-                .map_err(|source| MeasureError::Refused { axis, source })?;
+            return Err(Session::not_ready("finish within the run", c));
         }
-        let exc: Excitation = match cl.controller().excitation() {
-            Some(e) => e.clone(),
-            None => {
-                return Err(MeasureError::NotReady {
-                    what: "accept the excitation",
-                    state: cl.controller().state(),
-                    t_s: cl.time_s(),
-                })
-            }
-        };
-        let n = exc.total_cycles() as usize;
-        let (mut e, mut v) = (Vec::with_capacity(n), Vec::with_capacity(n));
-        let t_end = cl.time_s() + exc.total_cycles() as f64 / setup.controller.loop_rate_hz + 0.1;
-        cl.run_until(t_end, &mut |_, cmd, _| {
-            if let Some((a, x)) = cmd.excitation {
-                if a == axis {
-                    e.push(x);
-                    v.push(cmd.current_a[a]);
-                }
-            }
-            Ok(())
-        })?;
-        if cl.controller().excitation().is_some() || cl.ended().is_some() {
-            return Err(MeasureError::NotReady {
-                what: "stay levitated through the excitation",
-                state: cl.controller().state(),
-                t_s: cl.time_s(),
-            });
-        }
-        let pts = estimate_after(&exc, &e, &v, skip)
-            .map_err(|source| MeasureError::Estimate { axis, source })?;
-        let mut r = compare(
-            axis,
-            name,
-            o,
-            amplitude_a,
-            pts,
-            &predicted[axis],
-            setup,
-            speed_rad_s,
-        )?;
-        r.settle_periods = 1 + skip;
-        out.push(r);
     }
-    Ok(out)
+    s.finish()
+}
+
+/// Measure with this process as the controller on a bus (`amb sensitivity --bus`):
+/// the rig at the other end (`amb plant` on the same bus, or a real one) runs as it
+/// does for `amb controller`; the controller's loop is the same [`ControllerNode`],
+/// paced by the rig's samples. At the end the run is ended as a scenario's `end`
+/// step ends it, so the rig hears it in the next command.
+pub fn measure_on_bus<B: rig_io::Bus>(
+    setup: &RigSetup,
+    o: &MeasureOptions,
+    bus: B,
+) -> Result<Vec<AxisSensitivity>, MeasureError> {
+    let (mut s, sc) = Session::new(setup, o)?;
+    let opts = ControllerOptions {
+        shape: setup.bus.shape,
+        status_rate_hz: setup.bus.status_rate_hz.min(setup.controller.loop_rate_hz),
+        mapping: setup.mapping.clone(),
+        bus_faults: setup.bus.faults,
+        ..ControllerOptions::default()
+    };
+    let mut node =
+        ControllerNode::new(bus, &setup.controller, Some(&sc), opts).map_err(MeasureError::Bus)?;
+    loop {
+        let before = node.cycles();
+        if let Some(end) = node.poll().map_err(MeasureError::Bus)? {
+            return Err(MeasureError::Bus(format!(
+                "the run ended before the measurement did: {end}"
+            )));
+        }
+        if node.cycles() > before && s.on_cycle(node.side_mut())? {
+            break;
+        }
+    }
+    // Tell the rig: one more answered cycle carries the end.
+    node.side_mut().end_run();
+    let n = node.cycles();
+    for _ in 0..100 {
+        if node.poll().map_err(MeasureError::Bus)?.is_some() || node.cycles() > n {
+            break;
+        }
+    }
+    s.finish()
 }
 
 /// Periods beyond the excitation's first to leave for settling: five time constants
@@ -399,7 +583,7 @@ fn setup_axis_limit(setup: &RigSetup, axis: usize) -> f64 {
         .ambs
         .get(axis / 2)
         .map(|a| {
-            if axis % 2 == 0 {
+            if axis.is_multiple_of(2) {
                 a.x.max_current_a
             } else {
                 a.y.max_current_a
