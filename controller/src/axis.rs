@@ -83,6 +83,23 @@ impl AxisController {
         Ok(())
     }
 
+    /// A whole new set (see [`crate::tuning::AxisSet`]): the PID's gains as
+    /// [`AxisController::retune`], every section's coefficients replaced with its state
+    /// kept. The set must have as many sections as the axis (a live change sets
+    /// parameters; adding or removing a section is a configuration change).
+    pub fn retune_set(
+        &mut self,
+        set: &crate::tuning::AxisSet,
+        sample_rate_hz: f64,
+    ) -> Result<(), crate::pid::PidError> {
+        debug_assert_eq!(set.sections.len(), self.sections.len());
+        self.retune(set.gains, sample_rate_hz)?;
+        for (s, n) in self.sections.iter_mut().zip(set.sections.iter()) {
+            s.set_coefficients(n);
+        }
+        Ok(())
+    }
+
     pub fn pid(&self) -> &Pid {
         &self.pid
     }

@@ -19,6 +19,7 @@ use crate::supervisor::{
     AlarmFlags, Event, EventLog, OperatorCommand, Refusal, State, Supervisor, SupervisorInput,
 };
 use crate::transform::SensorToBearing;
+use crate::tuning::AxisSet;
 use crate::watchdog::Watchdog;
 
 /// One sensor frame.
@@ -124,8 +125,9 @@ pub struct Controller {
     bus_fault: bool,
     /// A sensitivity measurement's excitation, while it runs.
     excitation: Option<Excitation>,
-    /// A live gain change waiting for the next cycle boundary (double buffer).
-    pending_gains: Option<(usize, PidGains)>,
+    /// A live change of one axis's set waiting for the next cycle boundary (double
+    /// buffer).
+    pending_set: Option<(usize, AxisSet)>,
     out: Command,
 }
 
@@ -136,6 +138,12 @@ pub enum GainRefusal {
     NoAxis(usize),
     #[error("axis {axis}: {source}")]
     Invalid { axis: usize, source: PidError },
+    #[error("axis {axis} has {have} filter section(s), the new set {got}: a live change keeps the sections")]
+    Sections {
+        axis: usize,
+        have: usize,
+        got: usize,
+    },
 }
 
 /// Largest excitation, as a share of the axis's current limit.
@@ -182,7 +190,7 @@ impl Controller {
             watchdog: Watchdog::new(config.watchdog.max_consecutive_missed),
             bus_fault: false,
             excitation: None,
-            pending_gains: None,
+            pending_set: None,
             out: Command::default(),
         })
     }
@@ -223,12 +231,35 @@ impl Controller {
     /// state is kept (see [`crate::pid::Pid::retune`]). Whether the new set is stable
     /// is the caller's check (the tools' linear closed loop), not the controller's.
     pub fn request_gains(&mut self, axis: usize, gains: PidGains) -> Result<(), GainRefusal> {
-        if !matches!(self.axes.get(axis), Some(Some(_))) {
+        let Some(Some(ax)) = self.axes.get(axis) else {
             return Err(GainRefusal::NoAxis(axis));
+        };
+        let set = AxisSet {
+            gains,
+            sections: heapless::Vec::from_slice(ax.sections()).unwrap_or_default(),
+        };
+        self.request_axis_set(axis, set)
+    }
+
+    /// A whole new set for one axis (its PID's gains and every filter section's
+    /// coefficients, see [`crate::tuning`]): checked now, applied at the start of the
+    /// next [`Controller::step`] (a second request before then replaces the first).
+    /// The PID's and the sections' states are kept, so the output moves only by what
+    /// the new coefficients change. The set keeps the axis's number of sections.
+    pub fn request_axis_set(&mut self, axis: usize, set: AxisSet) -> Result<(), GainRefusal> {
+        let Some(Some(ax)) = self.axes.get(axis) else {
+            return Err(GainRefusal::NoAxis(axis));
+        };
+        if set.sections.len() != ax.sections().len() {
+            return Err(GainRefusal::Sections {
+                axis,
+                have: ax.sections().len(),
+                got: set.sections.len(),
+            });
         }
-        Pid::new(gains, self.loop_rate_hz)
+        Pid::new(set.gains, self.loop_rate_hz)
             .map_err(|source| GainRefusal::Invalid { axis, source })?;
-        self.pending_gains = Some((axis, gains));
+        self.pending_set = Some((axis, set));
         Ok(())
     }
 
@@ -255,10 +286,10 @@ impl Controller {
     /// One loop period.
     pub fn step(&mut self, input: &SensorSample) -> &Command {
         // The cycle boundary: a requested gain change takes effect here, whole.
-        if let Some((axis, g)) = self.pending_gains.take() {
+        if let Some((axis, set)) = self.pending_set.take() {
             if let Some(Some(ax)) = self.axes.get_mut(axis) {
-                // Checked when requested: the same gains at the same rate pass again.
-                let _ = ax.retune(g, self.loop_rate_hz);
+                // Checked when requested: the same set at the same rate passes again.
+                let _ = ax.retune_set(&set, self.loop_rate_hz);
             }
         }
         let out = &mut self.out;

@@ -254,6 +254,14 @@ impl Biquad {
         y
     }
 
+    /// Take `other`'s coefficients and keep this section's state (a live filter
+    /// change: the partial sums of the past go on through the new section, so the
+    /// output moves by the coefficients' difference only, without a restart).
+    pub fn set_coefficients(&mut self, other: &Biquad) {
+        self.b = other.b;
+        self.a = other.a;
+    }
+
     /// Forget the past input (states to zero, as before the first sample).
     pub fn reset(&mut self) {
         self.s1 = 0.0;

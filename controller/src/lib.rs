@@ -12,6 +12,7 @@
 //! | [`watchdog`] | missed and late sensor samples |
 //! | [`config`] | the `[controller]` section of a rig file and its validation |
 //! | [`controller`] | `Controller::step`: sample in, command out |
+//! | [`tuning`] | a live change (`gain 2 kp 1.2e4`, `filter 2 0 frequency_hz 900`): parsed, applied to a configuration, one axis's whole new set for the next cycle boundary |
 //! | [`runtime`] | the fixed-rate loop around it: absolute-deadline timer or lockstep clock, SCHED_FIFO/affinity/mlockall set-up, wake-lateness histograms (the only module that touches the OS) |
 //!
 //! The controller never sees the plant's types: it talks to a rig (real or
@@ -28,6 +29,7 @@ pub mod pid;
 pub mod runtime;
 pub mod supervisor;
 pub mod transform;
+pub mod tuning;
 pub mod watchdog;
 
 pub use config::{AxisConfig, ConfigError, ControllerConfig, RadialAmbConfig, SensorPlaneConfig};

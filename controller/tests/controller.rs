@@ -518,3 +518,127 @@ fn a_live_kp_change_takes_effect_at_the_next_cycle_boundary() {
     run.cycles(1);
     assert_eq!(run.c.gains(0).unwrap().kp_a_per_m, g1.kp_a_per_m);
 }
+
+/// A live filter change (`filter 2 0 frequency_hz 900`: the notch of axis 2 moved from
+/// 926 to 900 Hz) is applied whole at the next cycle boundary: the step after the
+/// request is the first with the new section, whose coefficients are exactly the ones
+/// `Biquad::notch` designs for 900 Hz. With the sections' states kept, the axis's
+/// output over the following cycles is the PID's output through the new notch started
+/// from the old notch's state, then the low-pass, then the limit (stepped here on
+/// clones, to the bit); the unchanged twin's output differs.
+#[test]
+fn a_live_filter_change_takes_effect_at_the_next_cycle_boundary() {
+    use amb_controller::filters::Biquad;
+    use amb_controller::tuning::{AxisSet, Change};
+    let mut cfg = fixture();
+    cfg.scenario = None;
+    let mut run = Run::new(&cfg);
+    run.c.command(Cmd::Arm).unwrap();
+    run.c.command(Cmd::Levitate).unwrap();
+    run.until(State::Levitated, 20_000);
+    run.cycles(2000);
+    let change = Change::parse("filter 2 0 frequency_hz 900").unwrap();
+    let new_cfg = change.apply(&cfg).unwrap();
+    let set = AxisSet::of(&new_cfg, 2).unwrap();
+    let notch = Biquad::notch(900.0, 150.0, 20.0, FS).unwrap();
+    assert_eq!(set.sections[0].coefficients(), notch.coefficients());
+    let mut twin = run.c.clone();
+    run.c.request_axis_set(2, set).unwrap();
+    // Not yet.
+    let old = run.c.axis(2).unwrap().sections()[0].coefficients();
+    assert_ne!(old, notch.coefficients());
+    // The axis's pieces before the boundary, stepped by hand: the PID, the old notch's
+    // state under the new coefficients, the low-pass.
+    let ax = run.c.axis(2).unwrap();
+    let mut pid = ax.pid().clone();
+    let mut n0 = ax.sections()[0];
+    n0.set_coefficients(&notch);
+    let mut lp = ax.sections()[1];
+    let limit = ax.max_current_a();
+    let mut moved = false;
+    for k in 0..20 {
+        let s = run.rig.sample();
+        let changed = run.c.step(&s).current_a;
+        let same = twin.step(&s).current_a;
+        if k == 0 {
+            assert_eq!(
+                run.c.axis(2).unwrap().sections()[0].coefficients(),
+                notch.coefficients()
+            );
+        }
+        let cmd = run.c.last_command();
+        let x = pid.update(cmd.setpoint_m[2], cmd.position_m[2]);
+        let want = lp.step(n0.step(x)).clamp(-limit, limit);
+        assert_eq!(
+            changed[2].to_bits(),
+            want.to_bits(),
+            "cycle {k}: {} vs {want}",
+            changed[2]
+        );
+        moved |= changed[2] != same[2];
+        for a in [0, 1, 3, 4] {
+            assert_eq!(changed[a], same[a], "axis {a} unchanged");
+        }
+        // Both controllers see the same samples: the stand-in follows the changed one.
+        run.rig.advance(&changed);
+    }
+    assert!(moved, "the twin's output must differ");
+    // The gains are untouched by a filter change.
+    assert_eq!(run.c.gains(2), twin.gains(2));
+}
+
+/// Changes that do not fit the configuration name what is wrong: an axis that is not
+/// there, a section out of range, a parameter the section type does not have, a
+/// value the design refuses (above Nyquist, a negative gain).
+#[test]
+fn a_change_that_does_not_fit_the_configuration_is_refused_by_name() {
+    use amb_controller::tuning::{Change, ChangeError};
+    let mut cfg = fixture();
+    cfg.axial = None;
+    let e = |t: &str| Change::parse(t).unwrap().apply(&cfg).unwrap_err();
+    assert_eq!(e("gain 4 kp 1e4"), ChangeError::NoAxis(4));
+    assert_eq!(
+        e("filter 2 2 frequency_hz 900"),
+        ChangeError::SectionOutOfRange {
+            axis: 2,
+            section: 2,
+            sections: 2
+        }
+    );
+    let not = e("filter 2 0 damping 0.5");
+    assert!(
+        matches!(
+            not,
+            ChangeError::NotOfSection {
+                kind: "notch",
+                param: "damping",
+                ..
+            }
+        ),
+        "{not}"
+    );
+    assert!(
+        not.to_string().contains("frequency_hz, width_hz, depth_db"),
+        "{not}"
+    );
+    assert!(matches!(
+        e("filter 1 1 frequency_hz 6000"),
+        ChangeError::Filter {
+            axis: 1,
+            section: 1,
+            ..
+        }
+    ));
+    assert!(e("filter 1 1 frequency_hz 6000")
+        .to_string()
+        .contains("Nyquist"));
+    assert!(matches!(
+        e("gain 0 kp -5"),
+        ChangeError::Pid { axis: 0, .. }
+    ));
+    // A good one changes that one value and nothing else.
+    let c = Change::parse("gain 3 kd 30").unwrap().apply(&cfg).unwrap();
+    let mut want = cfg.clone();
+    want.ambs[1].y.kd_a_s_per_m = 30.0;
+    assert_eq!(c, want);
+}
