@@ -36,4 +36,5 @@ pub mod sensitivity;
 pub mod severity;
 pub mod stability;
 pub mod stats;
+pub mod tuning;
 pub mod validation;
