@@ -72,7 +72,7 @@ impl ConfigError {
 }
 
 /// `[controller]`.
-#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Deserialize, serde::Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct ControllerConfig {
     /// Loop (sample) rate, Hz.
@@ -102,7 +102,7 @@ pub fn default_loop_rate_hz() -> f64 {
 }
 
 /// `[controller.transform]`: which sensor → bearing stages are applied.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, serde::Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct TransformConfig {
     #[serde(default = "yes")]
@@ -125,7 +125,7 @@ impl Default for TransformConfig {
 }
 
 /// One radial sensor plane.
-#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Deserialize, serde::Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct SensorPlaneConfig {
     #[serde(default)]
@@ -138,7 +138,7 @@ pub struct SensorPlaneConfig {
 }
 
 /// One radial AMB with its two axis controllers.
-#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Deserialize, serde::Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct RadialAmbConfig {
     #[serde(default)]
@@ -153,7 +153,7 @@ pub struct RadialAmbConfig {
 }
 
 /// One axis controller: PID gains, limits, filter sections.
-#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Deserialize, serde::Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct AxisConfig {
     pub kp_a_per_m: f64,
@@ -186,7 +186,7 @@ fn one() -> f64 {
 }
 
 /// `[controller.watchdog]`.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, serde::Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct WatchdogConfig {
     /// Alarm when more than this many consecutive samples are missed.

@@ -294,7 +294,7 @@ impl Biquad {
 }
 
 /// One filter section as configured (`filters = [...]` of an axis).
-#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize, serde::Serialize)]
 #[serde(tag = "type", rename_all = "kebab-case", deny_unknown_fields)]
 pub enum FilterSpec {
     /// `{ type = "low-pass", frequency_hz, damping }`

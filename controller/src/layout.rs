@@ -19,7 +19,7 @@ pub const MAX_AXES: usize = 5;
 pub const AXIAL_AXIS: usize = 4;
 
 /// One of the two actuator axes of a radial AMB.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, serde::Serialize)]
 #[serde(rename_all = "lowercase")]
 pub enum BearingAxis {
     /// The first actuator axis (at the AMB's `axis_angle_deg` from the reference x).

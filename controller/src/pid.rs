@@ -30,7 +30,7 @@
 use serde::Deserialize;
 
 /// How the integrator is kept from winding up at the current limit.
-#[derive(Debug, Clone, Copy, PartialEq, Default, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, Deserialize, serde::Serialize)]
 #[serde(tag = "type", rename_all = "kebab-case", deny_unknown_fields)]
 pub enum AntiWindup {
     /// Conditional integration: no integration into the limit.

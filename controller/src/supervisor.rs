@@ -58,7 +58,7 @@ pub enum State {
 }
 
 /// Which amplifiers a drop switches off (002_… section II.B).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize, serde::Serialize)]
 #[serde(tag = "kind", rename_all = "kebab-case", deny_unknown_fields)]
 pub enum DropPattern {
     /// Every configured axis, radial and axial: a full delevitation.
@@ -106,7 +106,7 @@ impl DropPattern {
 }
 
 /// A scenario drop condition, checked every cycle while levitated or spinning.
-#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize, serde::Serialize)]
 #[serde(rename_all = "snake_case")]
 pub enum DropAt {
     /// `{ time_s = … }`: sample time reached.
@@ -116,7 +116,7 @@ pub enum DropAt {
 }
 
 /// A scripted drop: when and which axes.
-#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize, serde::Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct ScenarioConfig {
     pub drop_at: DropAt,
@@ -125,7 +125,7 @@ pub struct ScenarioConfig {
 }
 
 /// What an alarm does while the rotor is levitated.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize, serde::Serialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum AlarmAction {
     /// Drop all axes, then the configured coast-down (as 003_…'s alarm shutdown).
@@ -136,7 +136,7 @@ pub enum AlarmAction {
 }
 
 /// How the rotor comes to rest after the drive-enable delay.
-#[derive(Debug, Clone, Copy, PartialEq, Default, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, Deserialize, serde::Serialize)]
 #[serde(tag = "mode", rename_all = "kebab-case", deny_unknown_fields)]
 pub enum CoastDownPlan {
     /// Drive off, no brake: aerodynamic drag and backup-bearing friction only.
@@ -209,7 +209,7 @@ impl core::fmt::Display for AlarmFlags {
 }
 
 /// Supervisor limits, `[controller.supervisor]`.
-#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize, serde::Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct SupervisorConfig {
     /// Speed of the lift-off setpoint ramp per axis, m/s. Chosen so that the current

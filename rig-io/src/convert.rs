@@ -281,6 +281,85 @@ pub fn operator_request(m: &OperatorCmdMsg) -> Result<OperatorRequest, &'static 
 pub const RESULT_ACCEPTED: u8 = 0;
 pub const RESULT_REFUSED: u8 = 1;
 pub const RESULT_NOT_OPERATOR: u8 = 2;
+
+/// Results of a live tuning request (`TuneAnswer.result`; docs/can-protocol.md).
+pub const TUNE_ACCEPTED: u8 = 0;
+pub const TUNE_BAD_CHANGE: u8 = 1;
+pub const TUNE_UNSTABLE: u8 = 2;
+pub const TUNE_ZONE_D: u8 = 3;
+pub const TUNE_CHECK_FAILED: u8 = 4;
+pub const TUNE_NO_MODEL: u8 = 5;
+pub const TUNE_BUSY: u8 = 6;
+pub const TUNE_NOT_OPERATOR: u8 = 7;
+pub const TUNE_MALFORMED: u8 = 8;
+
+/// A live change as it travels.
+pub fn tune_change_msg(c: &amb_controller::tuning::Change) -> crate::message::TuneChangeMsg {
+    use amb_controller::tuning::{FilterParam, Gain, Target};
+    let (kind, section, name) = match c.target {
+        Target::Gain(g) => (0, 0, Gain::ALL.iter().position(|x| *x == g).unwrap_or(0)),
+        Target::Filter { section, param } => (
+            1,
+            section.min(255),
+            FilterParam::ALL
+                .iter()
+                .position(|x| *x == param)
+                .unwrap_or(0),
+        ),
+    };
+    crate::message::TuneChangeMsg {
+        kind,
+        axis: c.axis.min(255) as u8,
+        section: section as u8,
+        name: name as u8,
+        value: c.value,
+    }
+}
+
+/// The change a message carries; the error names what is malformed.
+pub fn tune_change(
+    m: &crate::message::TuneChangeMsg,
+) -> Result<amb_controller::tuning::Change, &'static str> {
+    use amb_controller::tuning::{Change, FilterParam, Gain, Target};
+    let target = match m.kind {
+        0 => Target::Gain(*Gain::ALL.get(m.name as usize).ok_or("unknown gain code")?),
+        1 => Target::Filter {
+            section: m.section as usize,
+            param: *FilterParam::ALL
+                .get(m.name as usize)
+                .ok_or("unknown filter parameter code")?,
+        },
+        _ => return Err("unknown kind (0 gain, 1 filter)"),
+    };
+    if !m.value.is_finite() {
+        return Err("value not finite");
+    }
+    Ok(Change {
+        axis: m.axis as usize,
+        target,
+        value: m.value,
+    })
+}
+
+/// The operator's words for a tuning result code.
+pub fn tune_result_name(code: u8) -> &'static str {
+    match code {
+        TUNE_ACCEPTED => "accepted",
+        TUNE_BAD_CHANGE => {
+            "refused: the change does not fit the configuration (axis, section, parameter or value)"
+        }
+        TUNE_UNSTABLE => "refused: the linear closed loop with the new set is unstable",
+        TUNE_ZONE_D => {
+            "refused: the predicted sensitivity of a radial axis is zone D (14 dB or more)"
+        }
+        TUNE_CHECK_FAILED => "refused: the linear check could not run",
+        TUNE_NO_MODEL => "refused: the controller has no rig model to judge by",
+        TUNE_BUSY => "refused: another change is being judged",
+        TUNE_NOT_OPERATOR => "refused: not the operator node",
+        TUNE_MALFORMED => "refused: malformed request",
+        _ => "refused: unknown reason",
+    }
+}
 pub const RESULT_MALFORMED: u8 = 3;
 
 /// Code and the two numbers of a refusal reason.
@@ -382,6 +461,52 @@ pub fn ack_msg(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_tuning_change_crosses_the_wire_to_the_bit() {
+        use crate::message::{Message, TuneAnswerMsg, TuneRequestMsg};
+        use amb_controller::tuning::Change;
+        for text in [
+            "gain 2 kp 12000.000000000002",
+            "filter 3 1 damping 0.7071067811865476",
+        ] {
+            let c = Change::parse(text).unwrap();
+            let m = Message::TuneRequest(TuneRequestMsg {
+                source_node: 16,
+                sequence: 7,
+                change: tune_change_msg(&c),
+            });
+            let mut p = [0u8; 64];
+            assert_eq!(m.pack(&mut p), 0);
+            let back = Message::unpack(crate::message::kind_of(m.layout()), &p).unwrap();
+            let Message::TuneRequest(r) = back else {
+                panic!("{back:?}")
+            };
+            assert_eq!(tune_change(&r.change).unwrap(), c);
+            assert_eq!(
+                tune_change(&r.change).unwrap().value.to_bits(),
+                c.value.to_bits()
+            );
+            let a = Message::TuneAnswer(TuneAnswerMsg {
+                dest_node: 16,
+                sequence: 7,
+                result: TUNE_ZONE_D,
+                change: r.change,
+            });
+            let mut p = [0u8; 64];
+            a.pack(&mut p);
+            assert_eq!(
+                Message::unpack(crate::message::kind_of(a.layout()), &p),
+                Some(a)
+            );
+        }
+        let bad = crate::message::TuneChangeMsg {
+            kind: 0,
+            name: 9,
+            ..Default::default()
+        };
+        assert_eq!(tune_change(&bad), Err("unknown gain code"));
+    }
 
     #[test]
     fn bus_health_goes_on_the_wire_saturated_and_reads_as_one_line() {

@@ -107,6 +107,22 @@ pub const REASON_VALUES: Values = &[
     (17, "no-sensor-data"),
 ];
 
+/// Results of a live tuning request (`rig_io::convert::TUNE_*`).
+pub const TUNE_RESULT_VALUES: Values = &[
+    (0, "accepted"),
+    (1, "bad-change"),
+    (2, "unstable"),
+    (3, "zone-d"),
+    (4, "check-failed"),
+    (5, "no-model"),
+    (6, "busy"),
+    (7, "not-operator-node"),
+    (8, "malformed"),
+];
+
+/// What a live tuning request sets.
+pub const TUNE_KIND_VALUES: Values = &[(0, "gain"), (1, "filter")];
+
 /// Fault-confinement states of a CAN channel (`rig_io::bus_health::BusState::code`).
 pub const BUS_STATE_VALUES: Values = &[
     (0, "error-active"),
@@ -766,6 +782,82 @@ pub const OPERATOR_ACK: MessageLayout = MessageLayout {
     ],
 };
 
+/// The change's signals of a tuning request and its answer, from `offset` on.
+/// (Kind, Axis, Section and Name at `$o`…`$o + 3`, the value's halves at 7 and 12, so
+/// that no signal straddles a classic part.)
+macro_rules! tune_signals {
+    ($o:expr) => {
+        [
+            coded("Kind", $o, TUNE_KIND_VALUES, "0 gain 1 filter section parameter"),
+            int("Axis", $o + 1, 8, false, 1.0, "", "control axis (radial AMB a: 2a x, 2a+1 y; axial 4)"),
+            int("Section", $o + 2, 8, false, 1.0, "", "Filter: section index of the axis"),
+            int("Name", $o + 3, 8, false, 1.0, "", "Gain: 0 kp 1 ki 2 kd 3 derivative_filter_s 4 setpoint_weight_p 5 setpoint_weight_d; Filter: 0 frequency_hz 1 damping 2 width_hz 3 depth_db 4 zero_hz 5 pole_hz"),
+            int("ValueLo", 7, 32, false, 1.0, "", "the value (SI) as an IEEE 754 double: low 32 bits of its bit pattern"),
+            int("ValueHi", 12, 32, false, 1.0, "", "the value (SI) as an IEEE 754 double: high 32 bits of its bit pattern"),
+        ]
+    };
+}
+
+const TUNE_REQUEST_SIGNALS: [Signal; 8] = {
+    let c = tune_signals!(2);
+    [
+        int(
+            "SourceNode",
+            0,
+            8,
+            false,
+            1.0,
+            "",
+            "sending node (the controller accepts only its operator node)",
+        ),
+        int("Sequence", 1, 8, false, 1.0, "", "sender's sequence number"),
+        c[0],
+        c[1],
+        c[2],
+        c[3],
+        c[4],
+        c[5],
+    ]
+};
+
+const TUNE_ANSWER_SIGNALS: [Signal; 9] = {
+    let c = tune_signals!(3);
+    [
+        int("DestNode", 0, 8, false, 1.0, "", "node the answer is for"),
+        int("Sequence", 1, 8, false, 1.0, "", "sequence number of the request"),
+        coded("Result", 2, TUNE_RESULT_VALUES, "0 accepted 1 bad change 2 unstable 3 zone D 4 check failed 5 no model 6 busy 7 not the operator node 8 malformed"),
+        c[0],
+        c[1],
+        c[2],
+        c[3],
+        c[4],
+        c[5],
+    ]
+};
+
+/// A live change of one axis's PID gain or filter-section parameter (issue 18):
+/// judged by the controller's linear closed loop off its cycle, answered by
+/// TuneAnswer with the same node and sequence once judged.
+pub const TUNE_REQUEST: MessageLayout = MessageLayout {
+    name: "TuneRequest",
+    fd_id: 0x220,
+    classic_id: 0x620,
+    payload_len: 16,
+    sender: Sender::Operator,
+    comment: "A live gain or filter change; answered by TuneAnswer with the same node and sequence once judged.",
+    signals: &TUNE_REQUEST_SIGNALS,
+};
+
+pub const TUNE_ANSWER: MessageLayout = MessageLayout {
+    name: "TuneAnswer",
+    fd_id: 0x230,
+    classic_id: 0x630,
+    payload_len: 16,
+    sender: Sender::Controller,
+    comment: "The controller's verdict on a TuneRequest: accepted (applied at a cycle boundary) or refused and why.",
+    signals: &TUNE_ANSWER_SIGNALS,
+};
+
 /// Contact-force LSB, N (0.1 N; 1.68 MN in 24 bits unsigned).
 pub const FORCE_LSB_N: f64 = 0.1;
 /// LSB of the per-period peak contact force, N (4 N; 262 kN in 16 bits unsigned, above
@@ -844,13 +936,15 @@ pub const BUS_HEALTH: MessageLayout = MessageLayout {
 };
 
 /// Every message, in id order.
-pub const MESSAGES: [&MessageLayout; 9] = [
+pub const MESSAGES: [&MessageLayout; 11] = [
     &ALARM,
     &SENSOR,
     &COMMAND,
     &AMP_STATUS,
     &OPERATOR_COMMAND,
     &OPERATOR_ACK,
+    &TUNE_REQUEST,
+    &TUNE_ANSWER,
     &STATUS,
     &BUS_HEALTH,
     &PLANT_TRUTH,

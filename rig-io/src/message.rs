@@ -131,6 +131,36 @@ pub struct OperatorAckMsg {
     pub value_b: f64,
 }
 
+/// A live tuning change as it travels (operator → controller in `TuneRequest`, back
+/// in `TuneAnswer`): kind 0 gain / 1 filter, the axis, the section, the name's code,
+/// the value's exact bits.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct TuneChangeMsg {
+    pub kind: u8,
+    pub axis: u8,
+    pub section: u8,
+    pub name: u8,
+    pub value: f64,
+}
+
+/// A live tuning request (operator → controller).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct TuneRequestMsg {
+    pub source_node: u8,
+    pub sequence: u8,
+    pub change: TuneChangeMsg,
+}
+
+/// The controller's verdict on a tuning request.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct TuneAnswerMsg {
+    pub dest_node: u8,
+    pub sequence: u8,
+    /// `convert::TUNE_*`.
+    pub result: u8,
+    pub change: TuneChangeMsg,
+}
+
 /// One backup bearing's truth (co-simulated plant → recorder), see
 /// [`layout::PLANT_TRUTH`].
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
@@ -181,6 +211,8 @@ pub enum Message {
     Alarm(AlarmMsg),
     OperatorCommand(OperatorCmdMsg),
     OperatorAck(OperatorAckMsg),
+    TuneRequest(TuneRequestMsg),
+    TuneAnswer(TuneAnswerMsg),
     BusHealth(BusHealthMsg),
     Truth(TruthMsg),
 }
@@ -198,6 +230,8 @@ impl Message {
             Message::Alarm(_) => &layout::ALARM,
             Message::OperatorCommand(_) => &layout::OPERATOR_COMMAND,
             Message::OperatorAck(_) => &layout::OPERATOR_ACK,
+            Message::TuneRequest(_) => &layout::TUNE_REQUEST,
+            Message::TuneAnswer(_) => &layout::TUNE_ANSWER,
             Message::BusHealth(_) => &layout::BUS_HEALTH,
             Message::Truth(_) => &layout::PLANT_TRUTH,
         }
@@ -308,6 +342,17 @@ impl Message {
                 w.int("State", m.state as i64);
                 w.put("ValueA", m.value_a);
                 w.put("ValueB", m.value_b);
+            }
+            Message::TuneRequest(m) => {
+                w.int("SourceNode", m.source_node as i64);
+                w.int("Sequence", m.sequence as i64);
+                w.tune(&m.change);
+            }
+            Message::TuneAnswer(m) => {
+                w.int("DestNode", m.dest_node as i64);
+                w.int("Sequence", m.sequence as i64);
+                w.int("Result", m.result as i64);
+                w.tune(&m.change);
             }
             Message::BusHealth(m) => {
                 w.flag("Present", m.present);
@@ -451,6 +496,17 @@ impl Message {
                     value: r.flag("HasValue").then(|| r.get("Value")),
                 })
             }
+            id if id == layout::TUNE_REQUEST.fd_id => Message::TuneRequest(TuneRequestMsg {
+                source_node: r.int("SourceNode") as u8,
+                sequence: r.int("Sequence") as u8,
+                change: r.tune(),
+            }),
+            id if id == layout::TUNE_ANSWER.fd_id => Message::TuneAnswer(TuneAnswerMsg {
+                dest_node: r.int("DestNode") as u8,
+                sequence: r.int("Sequence") as u8,
+                result: r.int("Result") as u8,
+                change: r.tune(),
+            }),
             id if id == layout::BUS_HEALTH.fd_id => {
                 let mut m = BusHealthMsg {
                     present: r.flag("Present"),
@@ -586,6 +642,15 @@ impl Writer<'_> {
             put_raw(self.p, s, v as i64);
         }
     }
+    fn tune(&mut self, c: &TuneChangeMsg) {
+        self.int("Kind", c.kind as i64);
+        self.int("Axis", c.axis as i64);
+        self.int("Section", c.section as i64);
+        self.int("Name", c.name as i64);
+        let bits = c.value.to_bits();
+        self.int("ValueLo", (bits & 0xFFFF_FFFF) as i64);
+        self.int("ValueHi", (bits >> 32) as i64);
+    }
 }
 
 struct Reader<'a> {
@@ -610,5 +675,20 @@ impl Reader<'_> {
     }
     fn flag(&self, name: &str) -> bool {
         self.int(name) != 0
+    }
+    fn tune(&self) -> TuneChangeMsg {
+        let kind = self.int("Kind") as u8;
+        let axis = self.int("Axis") as u8;
+        let section = self.int("Section") as u8;
+        let name = self.int("Name") as u8;
+        let lo = self.int("ValueLo") as u64 & 0xFFFF_FFFF;
+        let hi = self.int("ValueHi") as u64 & 0xFFFF_FFFF;
+        TuneChangeMsg {
+            kind,
+            axis,
+            section,
+            name,
+            value: f64::from_bits(hi << 32 | lo),
+        }
     }
 }

@@ -189,6 +189,10 @@ pub struct OperatorArgs {
     /// This node's number (the controller obeys only its configured operator node).
     #[arg(long, default_value_t = DEFAULT_OPERATOR_NODE)]
     pub node: u8,
+    /// The rig file the controller runs: its `[controller]` is what `gains save`
+    /// writes, with every change the controller accepted from this node.
+    #[arg(long, value_name = "FILE")]
+    pub rig: Option<PathBuf>,
 }
 
 #[derive(Subcommand, Debug)]
@@ -599,6 +603,8 @@ pub fn cmd_controller(a: &ControllerArgs) -> Result<(), CommandError> {
         lossless_record: a.record_lossless,
         bus_faults: profile.faults,
         mapping,
+        // Live changes judged on this rig's model, off the cycle.
+        tuner: Some(crate::tuning::Tuner::new(std::sync::Arc::new(rig.clone()))),
     };
     let bus = open(&a.bus, CONTROLLER_NODE)?;
     let node = ControllerNode::new(bus, &ctrl, sc.as_ref(), opts)?;
@@ -656,6 +662,12 @@ pub fn cmd_operator(a: &OperatorArgs) -> Result<(), String> {
     let bus = open(&a.bus, a.node)?;
     let shape = a.bus.shape.map(Shape::from).unwrap_or_default();
     let mut op = Operator::new(bus, shape, a.node);
+    if let Some(p) = &a.rig {
+        let (rig, _text, file) = load_rig(p).map_err(|e| e.to_string())?;
+        let ctrl =
+            crate::cosim::setup::controller_config(&rig, &file).map_err(|e| e.to_string())?;
+        op.set_config(ctrl);
+    }
     let r = op.run(&steps, &mut std::io::stdout());
     // Close the bus (its shared memory) before the process ends.
     drop(op);

@@ -41,6 +41,8 @@ pub struct DiffReport {
     /// Cycles missing between the first and the last (decimation or loss).
     pub gaps: u64,
     pub commands_replayed: usize,
+    /// Accepted live tuning changes applied again at their cycles.
+    pub tunes_replayed: usize,
     /// Cycles whose current commands all match to the bit.
     pub identical_cycles: usize,
     pub current_differences: usize,
@@ -71,6 +73,7 @@ pub fn diff(rec: &Replay, ctrl: &ControllerConfig) -> Result<DiffReport, String>
         gaps: (last.saturating_sub(first.cycle).saturating_add(1))
             .saturating_sub(rec.samples.len() as u64),
         commands_replayed: 0,
+        tunes_replayed: 0,
         identical_cycles: 0,
         current_differences: 0,
         state_differences: 0,
@@ -102,6 +105,15 @@ pub fn diff(rec: &Replay, ctrl: &ControllerConfig) -> Result<DiffReport, String>
                     magnitude: 0.0,
                 });
             }
+        }
+        // Live changes: an accepted one takes effect with this cycle's step, as it did
+        // in the recording controller (its set rebuilt from the change, not judged
+        // again); a refused one changed nothing.
+        for t in s.tunes.iter().filter(|t| t.accepted) {
+            let change = t.change()?;
+            c.apply_recorded(&change)
+                .map_err(|e| format!("tuning change `{}` at cycle {}: {e}", t.change, s.cycle))?;
+            r.tunes_replayed += 1;
         }
         let mut input = SensorSample::new(s.cycle as u32, s.time_s);
         for j in 0..s.planes.min(input.radial_m.len()) {
@@ -177,12 +189,13 @@ impl DiffReport {
         let mut o = String::new();
         let _ = writeln!(
             o,
-            "replayed cycles {}..{} ({} samples, {} missing in between, {} commands): {}",
+            "replayed cycles {}..{} ({} samples, {} missing in between, {} commands, {} tuning changes): {}",
             self.first_cycle,
             self.last_cycle,
             self.cycles,
             self.gaps,
             self.commands_replayed,
+            self.tunes_replayed,
             if self.identical {
                 "identical to the recorded commands".to_string()
             } else {

@@ -54,47 +54,24 @@ pub enum TuneRefusal {
     /// The check itself could not run (the rig and the new set do not fit).
     #[error("the linear check did not run: {0}")]
     Check(#[source] StabilityError),
+    /// The controller refused the set (it does not fit the running axis).
+    #[error(transparent)]
+    Controller(#[from] amb_controller::controller::GainRefusal),
     /// A bus controller without a rig model to judge by.
     #[error("this controller has no rig model to judge a change by")]
     NoModel,
 }
 
-/// Reason codes of a refusal on the wire (`TuneAnswer.result`; 0 is accepted).
-pub const TUNE_ACCEPTED: u8 = 0;
-pub const TUNE_BAD_CHANGE: u8 = 1;
-pub const TUNE_UNSTABLE: u8 = 2;
-pub const TUNE_ZONE_D: u8 = 3;
-pub const TUNE_CHECK_FAILED: u8 = 4;
-pub const TUNE_NO_MODEL: u8 = 5;
-pub const TUNE_BUSY: u8 = 6;
-pub const TUNE_NOT_OPERATOR: u8 = 7;
-pub const TUNE_MALFORMED: u8 = 8;
-
-/// The operator's words for a reason code.
-pub fn tune_result_name(code: u8) -> &'static str {
-    match code {
-        TUNE_ACCEPTED => "accepted",
-        TUNE_BAD_CHANGE => {
-            "refused: the change does not fit the configuration (axis, section, parameter or value)"
-        }
-        TUNE_UNSTABLE => "refused: the linear closed loop with the new set is unstable",
-        TUNE_ZONE_D => {
-            "refused: the predicted sensitivity of a radial axis is zone D (14 dB or more)"
-        }
-        TUNE_CHECK_FAILED => "refused: the linear check could not run",
-        TUNE_NO_MODEL => "refused: the controller has no rig model to judge by",
-        TUNE_BUSY => "refused: another change is being judged",
-        TUNE_NOT_OPERATOR => "refused: not the operator node",
-        TUNE_MALFORMED => "refused: malformed request",
-        _ => "refused: unknown reason",
-    }
-}
+pub use rig_io::convert::{
+    tune_result_name, TUNE_ACCEPTED, TUNE_BAD_CHANGE, TUNE_BUSY, TUNE_CHECK_FAILED, TUNE_MALFORMED,
+    TUNE_NOT_OPERATOR, TUNE_NO_MODEL, TUNE_UNSTABLE, TUNE_ZONE_D,
+};
 
 impl TuneRefusal {
     /// Its reason code on the wire.
     pub fn code(&self) -> u8 {
         match self {
-            TuneRefusal::Change(_) => TUNE_BAD_CHANGE,
+            TuneRefusal::Change(_) | TuneRefusal::Controller(_) => TUNE_BAD_CHANGE,
             TuneRefusal::Unstable { .. } => TUNE_UNSTABLE,
             TuneRefusal::ZoneD { .. } => TUNE_ZONE_D,
             TuneRefusal::Check(_) => TUNE_CHECK_FAILED,
@@ -295,4 +272,65 @@ impl Drop for TuneWorker {
             let _ = t.join();
         }
     }
+}
+
+/// Why `gains save` did not write its file, or a saved file did not load.
+#[derive(Debug, thiserror::Error)]
+pub enum GainsFileError {
+    #[error("{path}: {source}")]
+    Io {
+        path: String,
+        source: std::io::Error,
+    },
+    #[error("cannot write the configuration as TOML: {0}")]
+    Toml(#[from] toml::ser::Error),
+    #[error("{path}: {message}")]
+    Load { path: String, message: String },
+}
+
+/// The running set as a `[controller]` TOML (what `gains save` writes): every key of
+/// the configuration, SI, each f64 as the shortest decimal that reads back to it.
+pub fn gains_toml(cfg: &ControllerConfig) -> Result<String, GainsFileError> {
+    #[derive(serde::Serialize)]
+    struct File<'a> {
+        controller: &'a ControllerConfig,
+    }
+    let body = toml::to_string(&File { controller: cfg })?;
+    Ok(format!(
+        "# The controller's set as running (amb operator/console `gains save`): a [controller]\n# section for a rig file, SI units as in the rig schema.\n{body}"
+    ))
+}
+
+/// `gains save FILE`.
+pub fn save_gains(cfg: &ControllerConfig, path: &std::path::Path) -> Result<(), GainsFileError> {
+    let text = gains_toml(cfg)?;
+    std::fs::write(path, text).map_err(|source| GainsFileError::Io {
+        path: path.display().to_string(),
+        source,
+    })
+}
+
+/// A saved `[controller]` file read back through the rig loader's own `[controller]`
+/// reader ([`crate::cosim::setup::controller_config`]).
+pub fn load_gains(path: &std::path::Path) -> Result<ControllerConfig, GainsFileError> {
+    let p = path.display().to_string();
+    let text = std::fs::read_to_string(path).map_err(|source| GainsFileError::Io {
+        path: p.clone(),
+        source,
+    })?;
+    let v: toml::Table = toml::from_str(&text).map_err(|e| GainsFileError::Load {
+        path: p.clone(),
+        message: e.to_string(),
+    })?;
+    let controller = v
+        .get("controller")
+        .cloned()
+        .ok_or_else(|| GainsFileError::Load {
+            path: p.clone(),
+            message: "no [controller] section".into(),
+        })?;
+    crate::cosim::setup::controller_section(controller, &p).map_err(|e| GainsFileError::Load {
+        path: p,
+        message: e.to_string(),
+    })
 }

@@ -68,3 +68,36 @@ fn a_modest_change_is_accepted_and_a_zone_d_one_refused() {
         Err(TuneRefusal::Change(_))
     ));
 }
+
+/// `gains save`: the running set (here with two accepted changes) written as a
+/// `[controller]` TOML loads back through the rig loader's `[controller]` reader to the
+/// same configuration, every f64 to the bit; and spliced into the rig file in place of
+/// its `[controller]`, the rig loads with the same gains.
+#[test]
+fn gains_save_writes_a_controller_toml_that_loads_back() {
+    use amb_tools::tuning::{gains_toml, load_gains, save_gains};
+    let s = expander();
+    let mut cfg = s.controller.clone();
+    for t in ["gain 2 kp 24000.000000000004", "filter 3 0 width_hz 140.3"] {
+        cfg = Change::parse(t).unwrap().apply(&cfg).unwrap();
+    }
+    let dir = std::env::temp_dir().join(format!("amb-gains-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("gains.toml");
+    save_gains(&cfg, &path).unwrap();
+    let back = load_gains(&path).unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(back, cfg);
+    assert_eq!(
+        back.ambs[1].x.kp_a_per_m.to_bits(),
+        24_000.000_000_000_004f64.to_bits()
+    );
+    // In a rig file: the rig's text up to its [controller], then the saved section.
+    let at = s.text.find("\n[controller]").unwrap();
+    let rig_text = format!("{}\n{}", &s.text[..at], gains_toml(&cfg).unwrap());
+    let rig_path = dir.join("expander-tuned.toml");
+    std::fs::write(&rig_path, rig_text).unwrap();
+    let rig = plant_model::RigConfig::load(&rig_path).unwrap_or_else(|e| panic!("{e}"));
+    let c = amb_tools::cosim::setup::controller_config(&rig, "expander-tuned.toml").unwrap();
+    assert_eq!(c, cfg);
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -1,6 +1,8 @@
 //! Operator commands in a record (`/amb/commands`): JSON that a person reads
 //! (`{"command":"spin","value":2094.4,…}`) and that `amb replay --controller` turns back
-//! into the exact command the controller received.
+//! into the exact command the controller received; live tuning changes in a record
+//! (`/amb/tuning`, [`TuneRecord`]): the change in the operator's words, which read back
+//! to the same bits, and its verdict.
 
 use amb_controller::{BearingAxis, DropPattern, OperatorCommand};
 use serde::{Deserialize, Serialize};
@@ -27,6 +29,42 @@ pub struct CommandRecord {
 }
 
 pub const COMMAND_SCHEMA: &str = r#"{"type":"object","properties":{"t_s":{"type":"number"},"cycle":{"type":"integer"},"command":{"type":"string"},"value":{"type":"number"},"pattern":{"type":"string"},"amb":{"type":"integer"},"axis":{"type":"string"},"accepted":{"type":"boolean"}},"required":["t_s","cycle","command","accepted"]}"#;
+
+/// One live tuning change as recorded (`/amb/tuning`, always JSON): the cycle it took
+/// effect in (accepted) or was refused in, the change in the operator's words
+/// (`gain 2 kp 12000.0`; its value prints as the shortest decimal that reads back to
+/// the same f64), the verdict and its reason code and words.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TuneRecord {
+    pub t_s: f64,
+    pub cycle: u64,
+    pub change: String,
+    pub accepted: bool,
+    /// `convert::TUNE_*` (0 accepted).
+    pub code: u8,
+    pub result: String,
+}
+
+pub const TUNE_SCHEMA: &str = r#"{"title":"amb_hil.TuneChange","type":"object","properties":{"t_s":{"type":"number"},"cycle":{"type":"integer"},"change":{"type":"string"},"accepted":{"type":"boolean"},"code":{"type":"integer"},"result":{"type":"string"}},"required":["t_s","cycle","change","accepted","code","result"]}"#;
+
+impl TuneRecord {
+    pub fn new(t_s: f64, cycle: u64, e: &super::sample::TuneEvent) -> TuneRecord {
+        TuneRecord {
+            t_s,
+            cycle,
+            change: e.change.to_string(),
+            accepted: e.accepted,
+            code: e.code,
+            result: crate::convert::tune_result_name(e.code).to_string(),
+        }
+    }
+
+    /// The change back, exactly; the error names the record's cycle.
+    pub fn change(&self) -> Result<amb_controller::tuning::Change, String> {
+        amb_controller::tuning::Change::parse(&self.change)
+            .map_err(|e| format!("tuning change at cycle {}: {e}", self.cycle))
+    }
+}
 
 fn axis_name(a: BearingAxis) -> String {
     match a {
@@ -181,5 +219,23 @@ mod tests {
         )
         .unwrap();
         assert!(bad.command().unwrap_err().contains("axis"));
+    }
+
+    #[test]
+    fn a_tuning_change_round_trips_to_the_bit() {
+        use amb_controller::tuning::Change;
+        let mut c = Change::parse("filter 2 0 frequency_hz 900").unwrap();
+        c.value = 900.0 + 1.0 / 3.0;
+        let e = crate::recorder::sample::TuneEvent {
+            change: c,
+            accepted: false,
+            code: crate::convert::TUNE_ZONE_D,
+        };
+        let j = serde_json::to_string(&TuneRecord::new(0.5, 5000, &e)).unwrap();
+        let r: TuneRecord = serde_json::from_str(&j).unwrap();
+        let back = r.change().unwrap();
+        assert_eq!(back.value.to_bits(), c.value.to_bits(), "{j}");
+        assert_eq!(back, c);
+        assert!(r.result.contains("zone D"), "{j}");
     }
 }

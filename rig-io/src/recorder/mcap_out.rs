@@ -10,7 +10,7 @@
 //! `trigger_time_s` in the metadata (the trigger sample). Chunks are small (64 KiB) so
 //! that a file whose writer was killed is readable up to its last chunk.
 
-use super::inputs::{CommandRecord, COMMAND_SCHEMA};
+use super::inputs::{CommandRecord, TuneRecord, COMMAND_SCHEMA, TUNE_SCHEMA};
 use super::proto;
 use super::sample::{RecordSample, TRUTH_BEARINGS, TRUTH_UNITS};
 use super::window::{RecordSink, TriggerCause};
@@ -62,6 +62,7 @@ pub fn log_level_and_name(kind: &str) -> (u8, &'static str) {
     };
     let level = match kind {
         "alarm" | "scenario-refused" => LOG_ERROR,
+        "tuning-refused" => LOG_WARNING,
         "drop"
         | "trigger"
         | "trigger-ignored"
@@ -330,8 +331,11 @@ struct EventMsg<'a> {
 }
 
 /// position, sensor, current command, current measured, speed, state, events,
-/// commands, plant truth, log, bus health.
-const CHANNELS: usize = 11;
+/// commands, plant truth, log, bus health, tuning.
+const CHANNELS: usize = 12;
+/// The tuning channel's index: JSON in either encoding (a change is rare and is read
+/// back exactly from its words).
+const TUNING: usize = 11;
 
 /// Fields of the largest `/bus/health` message: fault, channels, every channel's.
 const BUS_MSG_FIELDS: usize = 2 + MAX_CHANNELS * proto::BUS_QUANTITIES.len();
@@ -386,6 +390,27 @@ impl McapRecorder {
                 serde_json::to_writer(&mut self.buf, m).map_err(|e| e.to_string())?
             }
         }
+        o.seq = o.seq.wrapping_add(1);
+        let t_ns = (t_s.max(0.0) * 1e9).round() as u64;
+        o.w.write_to_known_channel(
+            &MessageHeader {
+                channel_id: o.ch[k],
+                sequence: o.seq,
+                log_time: t_ns,
+                publish_time: t_ns,
+            },
+            &self.buf,
+        )
+        .map_err(|e| format!("{}: {e}", o.path.display()))
+    }
+
+    /// One JSON message on channel `k`, whatever the file's encoding.
+    fn put_json<T: Serialize>(&mut self, k: usize, t_s: f64, m: &T) -> Result<(), String> {
+        let Some(o) = self.open.as_mut() else {
+            return Ok(());
+        };
+        self.buf.clear();
+        serde_json::to_writer(&mut self.buf, m).map_err(|e| e.to_string())?;
         o.seq = o.seq.wrapping_add(1);
         let t_ns = (t_s.max(0.0) * 1e9).round() as u64;
         o.w.write_to_known_channel(
@@ -459,6 +484,21 @@ impl McapRecorder {
         }
         if s.commands_lost > 0 {
             let text = format!("{} operator commands not recorded", s.commands_lost);
+            self.event(s, "commands-lost", &text)?;
+        }
+        for e in s.tunes.iter().flatten() {
+            let r = TuneRecord::new(t, c, e);
+            self.put_json(TUNING, t, &r)?;
+            let kind = if e.accepted {
+                "tuning"
+            } else {
+                "tuning-refused"
+            };
+            let text = format!("{}: {}", r.change, r.result);
+            self.event(s, kind, &text)?;
+        }
+        if s.tunes_lost > 0 {
+            let text = format!("{} tuning changes not recorded", s.tunes_lost);
             self.event(s, "commands-lost", &text)?;
         }
         if let Some(truth) = &s.truth {
@@ -731,6 +771,9 @@ impl McapRecorder {
             proto::BUS_HEALTH,
             &scalar_schema(proto::BUS_HEALTH, &bus_names, ""),
         )?;
+        let stu = w
+            .add_schema("amb_hil.TuneChange", "jsonschema", TUNE_SCHEMA.as_bytes())
+            .map_err(e)?;
         let log_desc = proto::log_descriptor_set();
         let sl = w
             .add_schema(
@@ -772,6 +815,8 @@ impl McapRecorder {
                 .map_err(e)?,
             w.add_channel(sl, "/amb/log", msg_enc, &none).map_err(e)?,
             w.add_channel(sb, "/bus/health", msg_enc, &none)
+                .map_err(e)?,
+            w.add_channel(stu, "/amb/tuning", "json", &none)
                 .map_err(e)?,
         ];
         let mut meta = BTreeMap::new();

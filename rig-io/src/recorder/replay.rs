@@ -25,6 +25,9 @@ pub struct ReplaySample {
     pub speed_rad_s: f64,
     /// Commands received before this cycle's step.
     pub commands: Vec<CommandRecord>,
+    /// Live tuning changes of this cycle (`/amb/tuning`): accepted ones took effect
+    /// with this cycle's step.
+    pub tunes: Vec<super::inputs::TuneRecord>,
     /// Recorded outputs: position and current command per axis.
     pub position_m: Vec<f64>,
     pub current_cmd_a: Vec<f64>,
@@ -437,6 +440,12 @@ pub fn read(buf: &[u8]) -> Result<Replay, ReadError> {
                     Some("/amb/commands") => {
                         let c = command(&data, is_proto).map_err(fail)?;
                         at(&mut by_cycle, c.cycle).commands.push(c);
+                    }
+                    Some("/amb/tuning") => {
+                        let t: super::inputs::TuneRecord =
+                            serde_json::from_slice(&data).map_err(|e| fail(e.to_string()))?;
+                        t.change().map_err(fail)?;
+                        at(&mut by_cycle, t.cycle).tunes.push(t);
                     }
                     Some("/bus/health") => {
                         let (cycle, fault, h) = bus_health(&data, is_proto).map_err(fail)?;

@@ -59,7 +59,8 @@ pub struct Recorder {
     /// A cycle is recorded when its number is a multiple of this.
     every: u64,
     carried: (u8, u8),
-    /// Commands of skipped cycles (only `commands`/`commands_lost` are used).
+    /// Commands and tuning changes of skipped cycles (only `commands`, `tunes` and
+    /// their lost counts are used).
     carried_commands: RecordSample,
     /// Largest truth peak force per bearing over the cycles since the last recorded
     /// one: a decimated record keeps every impact's peak.
@@ -143,6 +144,8 @@ impl Recorder {
             self.carried = (r.events, r.alarm_raised);
             self.carried_commands.commands = r.commands;
             self.carried_commands.commands_lost = r.commands_lost;
+            self.carried_commands.tunes = r.tunes;
+            self.carried_commands.tunes_lost = r.tunes_lost;
             if let Some(t) = &r.truth {
                 for (c, b) in self.carried_peak_n.iter_mut().zip(t) {
                     *c = b.peak_force_n;
@@ -179,6 +182,13 @@ impl Recorder {
             .carried_commands
             .commands_lost
             .saturating_add(s.commands_lost);
+        for t in s.tunes.iter().flatten() {
+            self.carried_commands.add_tune(*t);
+        }
+        self.carried_commands.tunes_lost = self
+            .carried_commands
+            .tunes_lost
+            .saturating_add(s.tunes_lost);
         if let Some(t) = &s.truth {
             for (c, b) in self.carried_peak_n.iter_mut().zip(t) {
                 *c = c.max(b.peak_force_n);
@@ -198,6 +208,8 @@ impl Recorder {
         r.alarm_raised = self.carried.1;
         r.commands = self.carried_commands.commands;
         r.commands_lost = self.carried_commands.commands_lost;
+        r.tunes = self.carried_commands.tunes;
+        r.tunes_lost = self.carried_commands.tunes_lost;
         self.carried = (0, 0);
         self.carried_commands = RecordSample::default();
         Some(r)

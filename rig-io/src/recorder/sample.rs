@@ -5,6 +5,7 @@
 
 use crate::bus_health::ChannelsHealth;
 use amb_controller::layout::{MAX_AXES, MAX_SENSOR_PLANES};
+use amb_controller::tuning::Change;
 use amb_controller::OperatorCommand;
 
 /// Event bits of a sample.
@@ -18,6 +19,20 @@ pub const VALID_SPEED: u8 = 1 << 5;
 /// Most operator commands recorded with one sample (more in a 100 µs cycle would be a
 /// flood; they are counted in `commands_lost`).
 pub const MAX_SAMPLE_COMMANDS: usize = 4;
+
+/// Most live tuning changes recorded with one sample (the controller takes one
+/// verdict per cycle; more are counted in `tunes_lost`).
+pub const MAX_SAMPLE_TUNES: usize = 2;
+
+/// One live change and its verdict, recorded with the sample of the cycle it took
+/// effect in (accepted: the first step with the new set) or was refused in.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TuneEvent {
+    pub change: Change,
+    pub accepted: bool,
+    /// The reason code (`convert::TUNE_*`, 0 when accepted).
+    pub code: u8,
+}
 
 /// Backup bearings and planetary units per bearing whose truth a record carries.
 pub const TRUTH_BEARINGS: usize = 2;
@@ -95,6 +110,9 @@ pub struct RecordSample {
     /// Operator commands received before this cycle's step, and whether accepted.
     pub commands: [Option<(OperatorCommand, bool)>; MAX_SAMPLE_COMMANDS],
     pub commands_lost: u8,
+    /// Live tuning changes of this cycle (see [`TuneEvent`]).
+    pub tunes: [Option<TuneEvent>; MAX_SAMPLE_TUNES],
+    pub tunes_lost: u8,
     /// Plant truth for this cycle, when a co-simulated plant sends it.
     pub truth: Option<[BearingTruth; TRUTH_BEARINGS]>,
     /// Bearings the truth covers.
@@ -113,6 +131,14 @@ impl RecordSample {
         match self.commands.iter_mut().find(|x| x.is_none()) {
             Some(slot) => *slot = Some((c, accepted)),
             None => self.commands_lost = self.commands_lost.saturating_add(1),
+        }
+    }
+
+    /// Record a tuning change (counted in `tunes_lost` when full).
+    pub fn add_tune(&mut self, t: TuneEvent) {
+        match self.tunes.iter_mut().find(|x| x.is_none()) {
+            Some(slot) => *slot = Some(t),
+            None => self.tunes_lost = self.tunes_lost.saturating_add(1),
         }
     }
 }

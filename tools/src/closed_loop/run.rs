@@ -224,6 +224,8 @@ impl ClosedLoop {
                 // Paced by the simulation: the recorder's writer is waited for.
                 lossless_record: true,
                 mapping: link.mapping.clone(),
+                // Live changes judged synchronously on the rig as run (deterministic).
+                tuner: Some(crate::tuning::Tuner::new(std::sync::Arc::new(cfg.clone()))),
                 ..ControllerSideConfig::default()
             },
         )?;

@@ -95,6 +95,9 @@ pub fn cmd_console(a: &ConsoleArgs) -> ExitCode {
                 Err(e) => return fail(BAD_INPUT, &e.to_string()),
             };
             let mut op = Operator::new(bus, shape, a.node);
+            if let Some(c) = rig.as_ref().and_then(|r| r.controller.clone()) {
+                op.set_config(c);
+            }
             match op.run(&steps, &mut std::io::stdout()) {
                 Ok(()) => ExitCode::SUCCESS,
                 Err(e) => fail(FAILED, &e),
@@ -142,10 +145,11 @@ fn run_ui(a: &ConsoleArgs, shape: Shape, rig: Option<RigInfo>) -> Result<(), Str
         let shared = shared.clone();
         let spec = a.bus.clone();
         let node = a.node;
+        let config = lock(&shared.model).rig_controller();
         std::thread::Builder::new()
             .name("console-bus".into())
             .spawn(move || {
-                bus_thread(&spec, shape, node, shared, rx, ready_tx);
+                bus_thread(&spec, shape, node, config, shared, rx, ready_tx);
                 let _ = done_tx.send(());
             })
             .map_err(|e| format!("cannot start the bus thread: {e}"))?
@@ -230,6 +234,7 @@ fn bus_thread(
     spec: &str,
     shape: Shape,
     node: u8,
+    config: Option<amb_controller::ControllerConfig>,
     shared: Arc<Shared>,
     rx: mpsc::Receiver<String>,
     ready: mpsc::Sender<Result<(), String>>,
@@ -243,6 +248,9 @@ fn bus_thread(
     };
     let _ = ready.send(Ok(()));
     let mut op = Operator::new(bus, shape, node);
+    if let Some(c) = config {
+        op.set_config(c);
+    }
     {
         let tap = shared.clone();
         let cancel = shared.clone();

@@ -69,6 +69,8 @@ pub struct RigInfo {
     pub axis_names: Vec<String>,
     /// Largest control current per axis, A.
     pub max_current_a: Vec<f64>,
+    /// The rig's `[controller]` (what `gains save` starts from).
+    pub controller: Option<amb_controller::ControllerConfig>,
 }
 
 #[derive(Debug, Clone, Default)]
@@ -115,6 +117,7 @@ impl RigInfo {
             planes,
             axis_names,
             max_current_a,
+            controller: crate::cosim::setup::controller_config(cfg, &cfg.rig.name).ok(),
         }
     }
 }
@@ -181,6 +184,11 @@ pub struct Model {
 }
 
 impl Model {
+    /// The rig's `[controller]`, when the console was given the rig file.
+    pub fn rig_controller(&self) -> Option<amb_controller::ControllerConfig> {
+        self.rig.as_ref().and_then(|r| r.controller.clone())
+    }
+
     pub fn new(bus: &str, node: u8, rig: Option<RigInfo>) -> Model {
         Model {
             bus: bus.to_string(),

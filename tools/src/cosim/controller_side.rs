@@ -19,8 +19,10 @@
 use super::scenario::Scenario;
 use super::script::{Note, RunEnd, Script, StepRecord};
 use super::wire::{cycle_time_s, CycleExtender};
+use crate::tuning::{Accepted, TuneRefusal, TuneWorker, Tuner};
 use amb_controller::runtime::{monotonic_ns, Histogram};
 use amb_controller::supervisor::Event;
+use amb_controller::tuning::{AxisSet, Change, ChangeError};
 use amb_controller::{
     Command, ConfigError, Controller, ControllerConfig, OperatorCommand, Refusal, SensorSample,
     State,
@@ -28,12 +30,15 @@ use amb_controller::{
 use rig_io::bus_health::{BusFault, BusFaultPolicy, BusHealth, ChannelsHealth};
 use rig_io::codec::{Decoder, Encoder, Frames, RxStats, Shape};
 use rig_io::convert::{self, OperatorRequest};
-use rig_io::message::{AlarmMsg, Message, OperatorCmdMsg, SensorMsg};
+use rig_io::message::{
+    AlarmMsg, Message, OperatorCmdMsg, SensorMsg, TuneAnswerMsg, TuneRequestMsg,
+};
 use rig_io::recorder::mcap_out::RecordInfo;
 use rig_io::recorder::run::{Recorder, RecorderConfig, RecorderSummary};
 use rig_io::recorder::sample::{
     BearingTruth, RecordSample, EV_ALARM, EV_DROP, TRUTH_BEARINGS, VALID_AXIAL, VALID_SPEED,
 };
+use rig_io::recorder::sample::{TuneEvent, MAX_SAMPLE_TUNES};
 use rig_io::Frame;
 use std::sync::atomic::Ordering;
 
@@ -51,6 +56,10 @@ pub struct ControllerSideConfig {
     pub lossless_record: bool,
     /// The rig's own frame layout (see [`rig_io::foreign::mapping`]).
     pub mapping: Option<std::sync::Arc<rig_io::foreign::mapping::Mapping>>,
+    /// The rig model live changes are judged by (none: every change is refused).
+    pub tuner: Option<Tuner>,
+    /// Judge bus requests on a worker thread (the bus node), not in the cycle.
+    pub tune_in_worker: bool,
 }
 
 impl Default for ControllerSideConfig {
@@ -62,6 +71,8 @@ impl Default for ControllerSideConfig {
             record: None,
             lossless_record: false,
             mapping: None,
+            tuner: None,
+            tune_in_worker: false,
         }
     }
 }
@@ -168,6 +179,15 @@ pub struct ControllerSide {
     bus_health: Option<ChannelsHealth>,
     bus_fault: Option<BusFault>,
     bus_faults: u32,
+    /// The configuration now running (the start's, with every accepted change).
+    config: ControllerConfig,
+    tuner: Option<Tuner>,
+    worker: Option<TuneWorker>,
+    /// The bus request being judged: its node and sequence, the change.
+    tune_request: Option<(u8, u8, Change)>,
+    tune_seq: u64,
+    /// This cycle's tuning verdicts, for the record sample.
+    tune_log: ([Option<TuneEvent>; MAX_SAMPLE_TUNES], u8),
 }
 
 /// A clone steps exactly as the original does, but records nothing: the recorder (a
@@ -201,6 +221,12 @@ impl Clone for ControllerSide {
             bus_health: self.bus_health,
             bus_fault: self.bus_fault,
             bus_faults: self.bus_faults,
+            config: self.config.clone(),
+            tuner: self.tuner.clone(),
+            worker: None,
+            tune_request: None,
+            tune_seq: self.tune_seq,
+            tune_log: self.tune_log,
         }
     }
 }
@@ -249,7 +275,55 @@ impl ControllerSide {
             bus_health: None,
             bus_fault: None,
             bus_faults: 0,
+            config: ctrl.clone(),
+            worker: match (&cfg.tuner, cfg.tune_in_worker) {
+                (Some(t), true) => Some(TuneWorker::start(t.clone())),
+                _ => None,
+            },
+            tuner: cfg.tuner,
+            tune_request: None,
+            tune_seq: 0,
+            tune_log: ([None; MAX_SAMPLE_TUNES], 0),
         })
+    }
+
+    /// The configuration now running: the one it started with and every accepted live
+    /// change (`gains save`).
+    pub fn config(&self) -> &ControllerConfig {
+        &self.config
+    }
+
+    /// Judge a live change now (synchronously: the in-process loop, scenario steps) and,
+    /// if accepted, hand its set to the controller for the next step's boundary. The
+    /// verdict goes into the next record sample either way.
+    pub fn tune(&mut self, change: &Change) -> Result<(), TuneRefusal> {
+        tune_with(
+            self.tuner.as_ref(),
+            &mut self.config,
+            &mut self.tune_log,
+            &mut self.controller,
+            change,
+            self.speed,
+        )
+    }
+
+    /// A recorded, accepted change applied again without judging (`amb replay
+    /// --controller`): the same configuration change and the same set as the
+    /// recording controller got, at the next step's boundary.
+    pub fn apply_recorded(&mut self, change: &Change) -> Result<(), TuneRefusal> {
+        let config = change.apply(&self.config)?;
+        let set = AxisSet::of(&config, change.axis)?;
+        install(
+            &mut self.config,
+            &mut self.tune_log,
+            &mut self.controller,
+            Accepted {
+                change: *change,
+                config,
+                set,
+                zones: Vec::new(),
+            },
+        )
     }
 
     /// The link's report of its bus (`now`: since the bus was opened), one
@@ -435,6 +509,90 @@ impl ControllerSide {
         )
     }
 
+    /// A live tuning request from the bus: judged on the worker thread when there is
+    /// one (the bus node: the verdict is applied at a later cycle boundary and answered
+    /// then), else now; other nodes get "not the operator node", a second request
+    /// while one is judged "busy".
+    fn tune_request<E>(
+        &mut self,
+        m: &TuneRequestMsg,
+        out: &mut impl FnMut(&Frame) -> Result<(), E>,
+    ) -> Result<(), E> {
+        let answer = |result: u8| {
+            Message::TuneAnswer(TuneAnswerMsg {
+                dest_node: m.source_node,
+                sequence: m.sequence,
+                result,
+                change: m.change,
+            })
+        };
+        if m.source_node != self.operator_node {
+            self.counts.foreign_operator_commands += 1;
+            let a = answer(crate::tuning::TUNE_NOT_OPERATOR);
+            return Self::send(&mut self.enc, &mut self.frames, &a, out);
+        }
+        let Ok(change) = convert::tune_change(&m.change) else {
+            let a = answer(crate::tuning::TUNE_MALFORMED);
+            return Self::send(&mut self.enc, &mut self.frames, &a, out);
+        };
+        let code = match &mut self.worker {
+            Some(w) => {
+                self.tune_seq += 1;
+                if w.submit(self.tune_seq, change, &self.config, self.speed) {
+                    self.tune_request = Some((m.source_node, m.sequence, change));
+                    return Ok(());
+                }
+                crate::tuning::TUNE_BUSY
+            }
+            None => {
+                let r = self.tune(&change);
+                self.note_tune_line(&change, &r);
+                r.err().map_or(crate::tuning::TUNE_ACCEPTED, |e| e.code())
+            }
+        };
+        Self::send(&mut self.enc, &mut self.frames, &answer(code), out)
+    }
+
+    /// The worker's verdict, when it has come: an accepted set goes to the controller
+    /// for this cycle's boundary, the answer to the operator. Nothing is allocated
+    /// while no verdict is there.
+    fn poll_tuning<E>(&mut self, out: &mut impl FnMut(&Frame) -> Result<(), E>) -> Result<(), E> {
+        let Some(v) = self.worker.as_mut().and_then(TuneWorker::poll) else {
+            return Ok(());
+        };
+        let r = match v.result {
+            Ok(a) => install(
+                &mut self.config,
+                &mut self.tune_log,
+                &mut self.controller,
+                a,
+            ),
+            Err(e) => {
+                note_tune(&mut self.tune_log, &v.change, false, e.code());
+                Err(e)
+            }
+        };
+        self.note_tune_line(&v.change, &r);
+        let Some((node, seq, _)) = self.tune_request.take() else {
+            return Ok(());
+        };
+        let a = Message::TuneAnswer(TuneAnswerMsg {
+            dest_node: node,
+            sequence: seq,
+            result: r.err().map_or(crate::tuning::TUNE_ACCEPTED, |e| e.code()),
+            change: convert::tune_change_msg(&v.change),
+        });
+        Self::send(&mut self.enc, &mut self.frames, &a, out)
+    }
+
+    fn note_tune_line(&mut self, change: &Change, r: &Result<(), TuneRefusal>) {
+        let t = self.sample.time_s;
+        self.lines.push(match r {
+            Ok(()) => format!("{t:.4} s tuning: {change}: accepted"),
+            Err(e) => format!("{t:.4} s tuning: {change}: refused: {e}"),
+        });
+    }
+
     /// A frame that arrived; what the controller sends in answer goes to `out`.
     pub fn receive<E>(
         &mut self,
@@ -447,6 +605,7 @@ impl ControllerSide {
         };
         match msg {
             Message::OperatorCommand(m) => self.operator(&m, out)?,
+            Message::TuneRequest(m) => self.tune_request(&m, out)?,
             Message::AmpStatus(a) if a.rig_stopped => return Ok(Received::RigStopped),
             Message::AmpStatus(a) => self.measured_a = a.measured_a,
             Message::Sensor(m) => return self.cycle(&m, out).map(Received::Cycle),
@@ -475,6 +634,7 @@ impl ControllerSide {
             .take_while(|(tc, _)| *tc == Some(m.cycle & 0xFFFF))
             .count();
         let sample = self.sample;
+        self.poll_tuning(out)?;
         let (end, raised) = self.step_with(&sample, c, m.amp_enabled, n_truth);
         let cmd = self.controller.last_command();
         let mut cm = convert::command_msg(cmd);
@@ -514,11 +674,18 @@ impl ControllerSide {
         self.notes.clear();
         let mut end = self.end_requested.take();
         if let (Some(script), None) = (&mut self.script, end) {
+            let (tuner, config, log) = (self.tuner.as_ref(), &mut self.config, &mut self.tune_log);
+            let speed = self.speed;
             end = script.apply(
                 &mut self.controller,
                 sample.time_s,
                 &mut self.notes,
                 &mut self.steps,
+                &mut |ctrl: &mut Controller, ch: &Change| {
+                    tune_with(tuner, config, log, ctrl, ch, speed)
+                        .err()
+                        .map(|e| e.to_string())
+                },
             );
         }
         let t0 = monotonic_ns();
@@ -583,12 +750,15 @@ impl ControllerSide {
                     rs.add_command(command, accepted);
                 }
             }
+            rs.tunes = self.tune_log.0;
+            rs.tunes_lost = self.tune_log.1;
             if self.lossless_record {
                 r.push_waiting(&rs);
             } else {
                 r.push(&rs);
             }
         }
+        self.tune_log = ([None; MAX_SAMPLE_TUNES], 0);
         if let Some(script) = &mut self.script {
             script.advance(self.controller.last_command(), self.speed);
         }
@@ -636,5 +806,69 @@ impl ControllerSide {
     /// Stop the recorder (its files closed): what it wrote.
     pub fn finish_recorder(&mut self) -> Option<RecorderSummary> {
         self.recorder.take().map(Recorder::finish)
+    }
+}
+
+/// Judge `change` of `config` on `tuner`'s rig at `speed_rad_s` and install it.
+fn tune_with(
+    tuner: Option<&Tuner>,
+    config: &mut ControllerConfig,
+    log: &mut ([Option<TuneEvent>; MAX_SAMPLE_TUNES], u8),
+    ctrl: &mut Controller,
+    change: &Change,
+    speed_rad_s: f64,
+) -> Result<(), TuneRefusal> {
+    let verdict = match tuner {
+        Some(t) => t.judge(config, change, speed_rad_s),
+        None => Err(TuneRefusal::NoModel),
+    };
+    match verdict {
+        Ok(a) => install(config, log, ctrl, a),
+        Err(e) => {
+            note_tune(log, change, false, e.code());
+            Err(e)
+        }
+    }
+}
+
+/// An accepted change: its set to the controller (next boundary), its configuration
+/// kept, the event logged for the record.
+fn install(
+    config: &mut ControllerConfig,
+    log: &mut ([Option<TuneEvent>; MAX_SAMPLE_TUNES], u8),
+    ctrl: &mut Controller,
+    a: Accepted,
+) -> Result<(), TuneRefusal> {
+    let axis = a.change.axis;
+    if let Err(e) = ctrl.request_axis_set(axis, a.set) {
+        note_tune(log, &a.change, false, crate::tuning::TUNE_BAD_CHANGE);
+        return Err(TuneRefusal::Controller(e));
+    }
+    *config = a.config;
+    note_tune(log, &a.change, true, crate::tuning::TUNE_ACCEPTED);
+    Ok(())
+}
+
+fn note_tune(
+    log: &mut ([Option<TuneEvent>; MAX_SAMPLE_TUNES], u8),
+    change: &Change,
+    accepted: bool,
+    code: u8,
+) {
+    let e = TuneEvent {
+        change: *change,
+        accepted,
+        code,
+    };
+    match log.0.iter_mut().find(|x| x.is_none()) {
+        Some(slot) => *slot = Some(e),
+        None => log.1 = log.1.saturating_add(1),
+    }
+}
+
+/// A change that does not fit (the replay of a record against another configuration).
+impl From<ChangeError> for ControllerSideError {
+    fn from(e: ChangeError) -> Self {
+        ControllerSideError::Recorder(e.to_string())
     }
 }

@@ -45,13 +45,19 @@
 //! `speed_above_rpm` / `speed_below_rpm` (|measured speed|), `after_s` (delay from the
 //! moment the conditions first hold). Actions (`do`): `arm`, `levitate`,
 //! `spin` (`speed_rpm`), `drop` (`pattern`, the supervisor's drop pattern),
-//! `brake` (optional `seconds_to_rest`), `coast`, `estop`, `reset`, `end` (ends the run).
+//! `brake` (optional `seconds_to_rest`), `coast`, `estop`, `reset`, `end` (ends the run),
+//! and live changes in the operator's words: `gain AXIS NAME VALUE` (`do = "gain 2 kp
+//! 1.2e4"`; kp, ki, kd, derivative_filter_s, setpoint_weight_p, setpoint_weight_d, SI
+//! as in `[controller]`) and `filter AXIS SECTION NAME VALUE` (`do = "filter 2 0
+//! frequency_hz 900"`), judged by the linear closed loop when they fire (see
+//! `crate::tuning`; a refusal is a refused step).
 //!
 //! Why a separate file and not `[controller.scenario]`: that section scripts a single
 //! drop inside the supervisor (it is what a rig's controller would run on its own); a
 //! scenario drives the whole test campaign from outside, exactly as an operator would,
 //! so every command goes through the supervisor's checks and can be refused.
 
+use amb_controller::tuning::Change;
 use amb_controller::{DropPattern, OperatorCommand, State};
 use plant_model::config::{BrakeConfig, SpeedControllerConfig};
 use serde::Deserialize;
@@ -253,9 +259,10 @@ impl StateName {
     }
 }
 
-/// `do = "…"`.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
-#[serde(rename_all = "kebab-case")]
+/// `do = "…"`: a command word, or a live change in the operator's words
+/// (`do = "gain 2 kp 1.2e4"`, `do = "filter 2 0 frequency_hz 900"`), judged like an
+/// operator's (refused when the linear loop would be unstable or a zone D).
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub enum ActionKind {
     Arm,
     Levitate,
@@ -266,12 +273,40 @@ pub enum ActionKind {
     Estop,
     Reset,
     End,
+    Tune(Change),
+}
+
+impl<'de> Deserialize<'de> for ActionKind {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        let text = String::deserialize(d)?;
+        Ok(match text.as_str() {
+            "arm" => ActionKind::Arm,
+            "levitate" => ActionKind::Levitate,
+            "spin" => ActionKind::Spin,
+            "drop" => ActionKind::Drop,
+            "brake" => ActionKind::Brake,
+            "coast" => ActionKind::Coast,
+            "estop" => ActionKind::Estop,
+            "reset" => ActionKind::Reset,
+            "end" => ActionKind::End,
+            t if t.starts_with("gain ") || t.starts_with("filter ") => {
+                ActionKind::Tune(Change::parse(t).map_err(serde::de::Error::custom)?)
+            }
+            other => {
+                return Err(serde::de::Error::custom(format!(
+                    "unknown action `{other}`: expected one of arm, levitate, spin, drop, brake, coast, estop, reset, end, `gain AXIS NAME VALUE` or `filter AXIS SECTION NAME VALUE`"
+                )))
+            }
+        })
+    }
 }
 
 /// What a step does, validated.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Action {
     Command(OperatorCommand),
+    /// A live change (judged when it fires).
+    Tune(Change),
     End,
 }
 
@@ -470,6 +505,7 @@ impl StepConfig {
             A::Estop => OperatorCommand::EStop,
             A::Reset => OperatorCommand::Reset,
             A::End => return Action::End,
+            A::Tune(c) => return Action::Tune(c),
         };
         Action::Command(c)
     }
@@ -484,6 +520,7 @@ impl StepConfig {
                 Some(t) => format!("brake {t} s to rest"),
                 None => "brake (full torque)".into(),
             },
+            A::Tune(c) => c.to_string(),
             other => format!("{other:?}").to_lowercase(),
         }
     }

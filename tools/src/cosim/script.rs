@@ -4,6 +4,7 @@
 //! runner, so both fire every step in the same cycle.
 
 use super::scenario::{Action, OnRefusal, Scenario, StepConfig};
+use amb_controller::tuning::Change;
 use amb_controller::{Command, Controller};
 
 use amb_units::RAD_S_PER_RPM as RPM;
@@ -107,14 +108,17 @@ impl Script {
         }
     }
 
-    /// Before a controller step at time `t`: send the queued commands. Records what
-    /// happened in `notes` and `steps`; returns how the run ends, if it does.
+    /// Before a controller step at time `t`: send the queued commands; a live change
+    /// goes to `tune` (which judges and installs it, `Some(reason)` when refused).
+    /// Records what happened in `notes` and `steps`; returns how the run ends, if it
+    /// does.
     pub fn apply(
         &mut self,
         controller: &mut Controller,
         t: f64,
         notes: &mut Vec<Note>,
         steps: &mut Vec<StepRecord>,
+        tune: &mut dyn FnMut(&mut Controller, &Change) -> Option<String>,
     ) -> Option<RunEnd> {
         let mut end = None;
         for k in 0..self.pending.len() {
@@ -135,8 +139,12 @@ impl Script {
                     });
                     end = Some(RunEnd::ScenarioEnd);
                 }
-                Action::Command(c) => {
-                    let refused = controller.command(c).err().map(|e| e.to_string());
+                Action::Command(_) | Action::Tune(_) => {
+                    let refused = match action {
+                        Action::Command(c) => controller.command(c).err().map(|e| e.to_string()),
+                        Action::Tune(ch) => tune(controller, &ch),
+                        Action::End => None,
+                    };
                     notes.push(Note {
                         t_s: t,
                         kind: if refused.is_some() {

@@ -133,6 +133,12 @@ pub fn controller_config(rig: &RigConfig, file: &str) -> Result<ControllerConfig
             file: file.to_string(),
         });
     };
+    controller_section(v, file)
+}
+
+/// A `[controller]` table (a rig file's, or a `gains save` file's) with
+/// amb-controller's schema.
+pub fn controller_section(v: toml::Value, file: &str) -> Result<ControllerConfig, SetupError> {
     section(v, "controller").map_err(|(key, message)| {
         SetupError::Controller(CtrlConfigError { key, message }, file.to_string())
     })

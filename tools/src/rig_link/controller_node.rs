@@ -43,6 +43,9 @@ pub struct ControllerOptions {
     pub bus_faults: rig_io::bus_health::BusFaultPolicy,
     /// The rig's own frame layout (`[bus] mapping`).
     pub mapping: Option<std::sync::Arc<rig_io::foreign::mapping::Mapping>>,
+    /// The rig model live changes (`TuneRequest`) are judged by, on a worker thread
+    /// off the cycle; none: every request is refused ("no rig model").
+    pub tuner: Option<crate::tuning::Tuner>,
 }
 
 impl Default for ControllerOptions {
@@ -57,6 +60,7 @@ impl Default for ControllerOptions {
             lossless_record: false,
             bus_faults: Default::default(),
             mapping: None,
+            tuner: None,
         }
     }
 }
@@ -90,6 +94,8 @@ impl<B: Bus> ControllerNode<B> {
                 record: opts.record.clone(),
                 lossless_record: opts.lossless_record,
                 mapping: opts.mapping.clone(),
+                tuner: opts.tuner.clone(),
+                tune_in_worker: true,
             },
         )
         .map_err(|e| e.to_string())?;

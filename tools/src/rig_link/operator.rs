@@ -12,7 +12,14 @@
 //! the controller's), each `wait` optionally followed by `within <s>`
 //! (default 120 s, wall), `wait ready` (the controller is receiving sensor samples:
 //! its heartbeat's cycle count runs; a levitate before that is refused because the
-//! speed is unknown), and `sleep <s>`.
+//! speed is unknown), and `sleep <s>`. Live changes (issue 18): `gain <axis> <name>
+//! <value>` (kp, ki, kd, derivative_filter_s, setpoint_weight_p, setpoint_weight_d; SI
+//! as in `[controller]`) and `filter <axis> <section> <name> <value>` (frequency_hz,
+//! damping, width_hz, depth_db, zero_hz, pole_hz) go out as a `TuneRequest` and wait
+//! (up to 30 s) for the controller's verdict, printed in words; `gains save <file>`
+//! writes the controller's set as this node knows it (the rig's `[controller]` given
+//! with `--rig`, and every change the controller accepted from this node) as a
+//! `[controller]` TOML.
 //!
 //! The node drains what the bus holds, then sleeps for a millisecond: it never spins
 //! on the bus (it shares the machine with the loop). A [`Hooks`] tap sees every
@@ -21,7 +28,7 @@
 use amb_controller::{BearingAxis, DropPattern, OperatorCommand, State};
 use rig_io::codec::{Decoder, Encoder, Frames, Shape};
 use rig_io::convert;
-use rig_io::message::{BusHealthMsg, Message, OperatorAckMsg, StatusMsg};
+use rig_io::message::{BusHealthMsg, Message, OperatorAckMsg, StatusMsg, TuneAnswerMsg};
 use rig_io::Bus;
 use std::time::{Duration, Instant};
 
@@ -46,6 +53,10 @@ pub enum Step {
         within_s: f64,
     },
     Sleep(f64),
+    /// A live gain or filter change.
+    Tune(amb_controller::tuning::Change),
+    /// `gains save <file>`.
+    GainsSave(std::path::PathBuf),
 }
 
 fn parse_state(s: &str) -> Option<(State, bool)> {
@@ -133,9 +144,9 @@ fn num(tok: Option<&&str>, what: &str, cmd: &str) -> Result<f64, String> {
 }
 
 /// The script's commands (for the error that names an unknown one).
-const KNOWN: [&str; 12] = [
+const KNOWN: [&str; 15] = [
     "arm", "levitate", "spin", "drop", "brake", "coast", "estop", "e-stop", "reset", "status",
-    "wait", "sleep",
+    "wait", "sleep", "gain", "filter", "gains",
 ];
 
 /// Parse a script; the error names the command and what is wrong with it.
@@ -210,6 +221,11 @@ pub fn parse_script(text: &str) -> Result<Vec<Step>, String> {
             "estop" | "e-stop" if t.len() == 1 => Step::Command(OperatorCommand::EStop),
             "reset" if t.len() == 1 => Step::Command(OperatorCommand::Reset),
             "status" if t.len() == 1 => Step::Status,
+            "gain" | "filter" => Step::Tune(
+                amb_controller::tuning::Change::parse(cmd).map_err(|e| format!("`{cmd}`: {e}"))?,
+            ),
+            "gains" if t.len() == 3 && t[1] == "save" => Step::GainsSave(t[2].into()),
+            "gains" => return Err(format!("`{cmd}`: expected `gains save <file>`")),
             "sleep" if t.len() == 2 => {
                 let s = num(t.get(1), "time", cmd)?;
                 if !(0.0..=3600.0).contains(&s) {
@@ -301,6 +317,11 @@ pub struct Operator<B: Bus> {
     /// The controller's last bus health (SocketCAN links), and how many came.
     pub bus_health: Option<BusHealthMsg>,
     bus_beats: u64,
+    /// The controller's `[controller]` as this node knows it: the rig's (`--rig`) with
+    /// every change the controller accepted from it (`gains save`).
+    config: Option<amb_controller::ControllerConfig>,
+    /// The last tuning answer for this node.
+    tune_answer: Option<TuneAnswerMsg>,
 }
 
 impl<B: Bus> Operator<B> {
@@ -325,6 +346,8 @@ impl<B: Bus> Operator<B> {
             beats: 0,
             bus_health: None,
             bus_beats: 0,
+            config: None,
+            tune_answer: None,
         }
     }
 
@@ -381,6 +404,7 @@ impl<B: Bus> Operator<B> {
             Message::OperatorAck(a) if a.dest_node == self.node && Some(a.sequence) == seq => {
                 return Some(a);
             }
+            Message::TuneAnswer(a) if a.dest_node == self.node => self.tune_answer = Some(a),
             _ => {}
         }
         None
@@ -410,6 +434,59 @@ impl<B: Bus> Operator<B> {
     /// Listen for `wait` (what the tap sees, heartbeats, alarms) without a command.
     pub fn listen(&mut self, wait: Duration) -> Result<(), String> {
         self.pump(wait, None).map(|_| ())
+    }
+
+    /// The controller's `[controller]` this node starts from (`gains save`).
+    pub fn set_config(&mut self, c: amb_controller::ControllerConfig) {
+        self.config = Some(c);
+    }
+
+    /// Send a live change and wait (up to `timeout`: the controller judges it with
+    /// its linear closed loop, 0.1–1 s) for the verdict.
+    pub fn tune(
+        &mut self,
+        c: &amb_controller::tuning::Change,
+        timeout: Duration,
+    ) -> Result<(bool, String), String> {
+        if self.status.is_none() {
+            self.wait_for(timeout, |_, _| true)
+                .map_err(|e| format!("{c}: {e}"))?;
+        }
+        self.seq = self.seq.wrapping_add(1);
+        let m = rig_io::message::TuneRequestMsg {
+            source_node: self.node,
+            sequence: self.seq,
+            change: convert::tune_change_msg(c),
+        };
+        self.tune_answer = None;
+        self.enc.encode(&Message::TuneRequest(m), &mut self.frames);
+        for f in self.frames.iter() {
+            self.bus.send(f).map_err(|e| e.to_string())?;
+        }
+        let deadline = Instant::now() + timeout;
+        while Instant::now() < deadline {
+            if self.cancelled() {
+                return Err(CANCELLED.into());
+            }
+            let left = deadline.saturating_duration_since(Instant::now());
+            self.pump(left.min(Duration::from_millis(20)), None)?;
+            if let Some(a) = self.tune_answer.filter(|a| a.sequence == self.seq) {
+                let accepted = a.result == convert::TUNE_ACCEPTED;
+                if accepted {
+                    if let Some(cfg) = &self.config {
+                        // The controller accepted it on the same configuration, unless
+                        // another node changed it: then this node's copy is stale.
+                        self.config = c.apply(cfg).ok();
+                    }
+                }
+                return Ok((accepted, convert::tune_result_name(a.result).to_string()));
+            }
+        }
+        Err(format!(
+            "{c}: no answer from the controller on {} within {:.1} s",
+            self.bus.name(),
+            timeout.as_secs_f64()
+        ))
     }
 
     /// Send a command and wait (up to `timeout`) for its acknowledgement.
@@ -635,6 +712,22 @@ impl<B: Bus> Operator<B> {
                     .map_err(|e| format!("step {i}: wait ready: {e}"))?;
                 format!("controller ready at cycle {}", st.cycle)
             }
+            Step::Tune(c) => {
+                let (accepted, text) = self.tune(c, Duration::from_secs(30))?;
+                let l = format!("{c}: {text}");
+                if !accepted {
+                    return Err(StepError::Refused(l));
+                }
+                l
+            }
+            Step::GainsSave(path) => {
+                let cfg = self.config.as_ref().ok_or_else(|| {
+                    format!("step {i}: gains save: the controller's configuration is not known here (give the rig file with --rig)")
+                })?;
+                crate::tuning::save_gains(cfg, path)
+                    .map_err(|e| format!("step {i}: gains save: {e}"))?;
+                format!("gains saved to {}", path.display())
+            }
             Step::Sleep(s) => {
                 let end = Instant::now() + Duration::from_secs_f64(*s);
                 while Instant::now() < end {
@@ -675,6 +768,28 @@ impl std::fmt::Display for StepError {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn live_changes_and_gains_save_parse_and_bad_ones_name_the_word() {
+        use amb_controller::tuning::Change;
+        let s =
+            parse_script("gain 2 kp 1.2e4; filter 2 0 frequency_hz 900; gains save /tmp/g.toml")
+                .unwrap();
+        assert_eq!(
+            s,
+            vec![
+                Step::Tune(Change::parse("gain 2 kp 12000").unwrap()),
+                Step::Tune(Change::parse("filter 2 0 frequency_hz 900").unwrap()),
+                Step::GainsSave("/tmp/g.toml".into()),
+            ]
+        );
+        let e = parse_script("gain 2 kq 1").unwrap_err();
+        assert!(e.contains("unknown gain `kq`"), "{e}");
+        let e = parse_script("filter 2 0 frequency_hz inf").unwrap_err();
+        assert!(e.contains("not finite"), "{e}");
+        let e = parse_script("gains load x").unwrap_err();
+        assert!(e.contains("gains save <file>"), "{e}");
+    }
 
     #[test]
     fn scripts_parse_and_errors_name_the_command() {
