@@ -196,4 +196,9 @@ impl<B: Bus> ControllerNode<B> {
     pub fn side_mut(&mut self) -> &mut ControllerSide {
         &mut self.side
     }
+
+    /// The controller side (its controller, the running configuration, its lines).
+    pub fn side(&self) -> &ControllerSide {
+        &self.side
+    }
 }
