@@ -125,9 +125,9 @@ pub struct Controller {
     bus_fault: bool,
     /// A sensitivity measurement's excitation, while it runs.
     excitation: Option<Excitation>,
-    /// A live change of one axis's set waiting for the next cycle boundary (double
-    /// buffer).
-    pending_set: Option<(usize, AxisSet)>,
+    /// Live changes waiting for the next cycle boundary, one slot per axis (double
+    /// buffer): changes of two axes before one step both take effect with it.
+    pending_set: [Option<AxisSet>; MAX_AXES],
     out: Command,
 }
 
@@ -190,7 +190,7 @@ impl Controller {
             watchdog: Watchdog::new(config.watchdog.max_consecutive_missed),
             bus_fault: false,
             excitation: None,
-            pending_set: None,
+            pending_set: Default::default(),
             out: Command::default(),
         })
     }
@@ -243,7 +243,8 @@ impl Controller {
 
     /// A whole new set for one axis (its PID's gains and every filter section's
     /// coefficients, see [`crate::tuning`]): checked now, applied at the start of the
-    /// next [`Controller::step`] (a second request before then replaces the first).
+    /// next [`Controller::step`] (a second request for the same axis before then
+    /// replaces the first; requests for other axes wait beside it).
     /// The PID's and the sections' states are kept, so the output moves only by what
     /// the new coefficients change. The set keeps the axis's number of sections.
     pub fn request_axis_set(&mut self, axis: usize, set: AxisSet) -> Result<(), GainRefusal> {
@@ -259,7 +260,7 @@ impl Controller {
         }
         Pid::new(set.gains, self.loop_rate_hz)
             .map_err(|source| GainRefusal::Invalid { axis, source })?;
-        self.pending_set = Some((axis, set));
+        self.pending_set[axis] = Some(set);
         Ok(())
     }
 
@@ -286,8 +287,8 @@ impl Controller {
     /// One loop period.
     pub fn step(&mut self, input: &SensorSample) -> &Command {
         // The cycle boundary: a requested gain change takes effect here, whole.
-        if let Some((axis, set)) = self.pending_set.take() {
-            if let Some(Some(ax)) = self.axes.get_mut(axis) {
+        for (slot, axis) in self.pending_set.iter_mut().zip(self.axes.iter_mut()) {
+            if let (Some(set), Some(ax)) = (slot.take(), axis.as_mut()) {
                 // Checked when requested: the same set at the same rate passes again.
                 let _ = ax.retune_set(&set, self.loop_rate_hz);
             }

@@ -587,6 +587,40 @@ fn a_live_filter_change_takes_effect_at_the_next_cycle_boundary() {
     assert_eq!(run.c.gains(2), twin.gains(2));
 }
 
+/// Changes of two axes requested before one step both take effect with it (one
+/// buffer per axis); a second request for the same axis replaces the first.
+#[test]
+fn changes_of_two_axes_before_one_step_both_take_effect() {
+    use amb_controller::tuning::{AxisSet, Change};
+    let mut cfg = fixture();
+    cfg.scenario = None;
+    let mut run = Run::new(&cfg);
+    let mut c1 = cfg.clone();
+    for t in ["gain 1 kp 21000", "filter 3 0 frequency_hz 900"] {
+        c1 = Change::parse(t).unwrap().apply(&c1).unwrap();
+    }
+    let c2 = Change::parse("gain 1 kp 22000")
+        .unwrap()
+        .apply(&c1)
+        .unwrap();
+    run.c
+        .request_axis_set(1, AxisSet::of(&c1, 1).unwrap())
+        .unwrap();
+    run.c
+        .request_axis_set(3, AxisSet::of(&c1, 3).unwrap())
+        .unwrap();
+    run.c
+        .request_axis_set(1, AxisSet::of(&c2, 1).unwrap())
+        .unwrap();
+    run.cycles(1);
+    assert_eq!(run.c.gains(1).unwrap().kp_a_per_m, 22_000.0);
+    let notch = AxisSet::of(&c1, 3).unwrap().sections[0];
+    assert_eq!(
+        run.c.axis(3).unwrap().sections()[0].coefficients(),
+        notch.coefficients()
+    );
+}
+
 /// Changes that do not fit the configuration name what is wrong: an axis that is not
 /// there, a section out of range, a parameter the section type does not have, a
 /// value the design refuses (above Nyquist, a negative gain).
