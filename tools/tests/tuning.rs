@@ -101,3 +101,27 @@ fn gains_save_writes_a_controller_toml_that_loads_back() {
     assert_eq!(c, cfg);
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// A scenario step's change is read when the scenario loads: a bad one is refused
+/// with the step's key and what is wrong.
+#[test]
+fn a_bad_scenario_change_names_the_step_and_the_word() {
+    let text = |action: &str| {
+        format!(
+            "[scenario]\nname = \"t\"\nrig = \"expander\"\nduration_s = 1.0\n[[steps]]\ndo = \"{action}\"\n"
+        )
+    };
+    let ok = amb_tools::cosim::Scenario::from_toml_str(&text("gain 2 kp 1.2e4"), "t.toml").unwrap();
+    assert_eq!(ok.steps[0].describe(), "gain 2 kp 12000.0");
+    let e = amb_tools::cosim::Scenario::from_toml_str(&text("gain 2 kq 1.2e4"), "t.toml")
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("steps") && e.contains("unknown gain `kq`"),
+        "{e}"
+    );
+    let e = amb_tools::cosim::Scenario::from_toml_str(&text("filter 2 0 freq 900"), "t.toml")
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("unknown filter parameter `freq`"), "{e}");
+}

@@ -554,9 +554,12 @@ impl ControllerSide {
     }
 
     /// The worker's verdict, when it has come: an accepted set goes to the controller
-    /// for this cycle's boundary, the answer to the operator. Nothing is allocated
-    /// while no verdict is there.
-    fn poll_tuning<E>(&mut self, out: &mut impl FnMut(&Frame) -> Result<(), E>) -> Result<(), E> {
+    /// for this cycle's boundary (or, while no samples come, for the next step), the
+    /// answer to the operator. Nothing is allocated while no verdict is there.
+    pub fn poll_tuning<E>(
+        &mut self,
+        out: &mut impl FnMut(&Frame) -> Result<(), E>,
+    ) -> Result<(), E> {
         let Some(v) = self.worker.as_mut().and_then(TuneWorker::poll) else {
             return Ok(());
         };

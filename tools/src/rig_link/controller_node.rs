@@ -128,6 +128,12 @@ impl<B: Bus> ControllerNode<B> {
                 .note_bus_health(h, &self.opts.bus_faults, self.wall.elapsed());
         }
         let Some(f) = f else {
+            // A verdict while no sample comes (the rig not started, or paused) is
+            // installed and answered between steps, which is a cycle boundary too.
+            let bus = &mut self.bus;
+            self.side
+                .poll_tuning(&mut |g: &Frame| bus.send(g))
+                .map_err(|e| e.to_string())?;
             if !self.started {
                 if self.last_beat.elapsed() >= Duration::from_millis(10) {
                     let bus = &mut self.bus;
