@@ -185,7 +185,10 @@ pub struct Verdict {
 /// there, without blocking or allocating when there is none.
 pub struct TuneWorker {
     tx: Option<mpsc::Sender<Job>>,
-    rx: mpsc::Receiver<Verdict>,
+    /// In a `Mutex` only to make the worker `Sync` (a closed loop is shared by
+    /// reference between test threads): it is only reached through `&mut self` with
+    /// `Mutex::get_mut`, which borrows and never locks.
+    rx: std::sync::Mutex<mpsc::Receiver<Verdict>>,
     busy: bool,
     thread: Option<std::thread::JoinHandle<()>>,
 }
@@ -214,7 +217,7 @@ impl TuneWorker {
             .ok();
         TuneWorker {
             tx: Some(tx),
-            rx,
+            rx: std::sync::Mutex::new(rx),
             busy: false,
             thread,
         }
@@ -252,14 +255,16 @@ impl TuneWorker {
 
     /// The verdict, when it has come.
     pub fn poll(&mut self) -> Option<Verdict> {
-        let v = self.rx.try_recv().ok()?;
+        let rx = self.rx.get_mut().unwrap_or_else(|e| e.into_inner());
+        let v = rx.try_recv().ok()?;
         self.busy = false;
         Some(v)
     }
 
     /// Wait for the verdict (tests).
     pub fn wait(&mut self, timeout: std::time::Duration) -> Option<Verdict> {
-        let v = self.rx.recv_timeout(timeout).ok()?;
+        let rx = self.rx.get_mut().unwrap_or_else(|e| e.into_inner());
+        let v = rx.recv_timeout(timeout).ok()?;
         self.busy = false;
         Some(v)
     }
