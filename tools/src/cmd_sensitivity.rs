@@ -3,7 +3,6 @@
 //! loop's prediction (docs/sensitivity.md).
 
 use crate::sensitivity::measure::{measure, measure_on_bus, AxisSensitivity, MeasureOptions};
-use crate::sensitivity::plot::plot_axis;
 use std::path::{Path, PathBuf};
 
 /// Why `amb sensitivity` failed.
@@ -18,6 +17,7 @@ pub enum SensitivityCliError {
         file: String,
         source: crate::sensitivity::measure::MeasureError,
     },
+    #[cfg(feature = "plots")]
     #[error("{0}")]
     Plot(#[from] crate::plot::PlotError),
     #[error("{}: {source}", path.display())]
@@ -108,6 +108,7 @@ struct Json<'a> {
     axes: &'a [AxisSensitivity],
 }
 
+#[cfg(feature = "plots")]
 fn write_plots(
     dir: &Path,
     rig: &str,
@@ -134,7 +135,7 @@ fn write_plots(
             a.axis,
             std::process::id()
         ));
-        plot_axis(&tmp, rig, a, band)?;
+        crate::sensitivity::plot::plot_axis(&tmp, rig, a, band)?;
         std::fs::rename(&tmp, &dest).map_err(|source| Arg::Io {
             path: dest.clone(),
             source,
@@ -142,6 +143,20 @@ fn write_plots(
         out.push(dest);
     }
     Ok(out)
+}
+
+#[cfg(not(feature = "plots"))]
+fn write_plots(
+    dir: &Path,
+    _: &str,
+    _: &[AxisSensitivity],
+    _: (f64, f64),
+    _: bool,
+) -> Result<Vec<PathBuf>, SensitivityCliError> {
+    Err(Arg::Arg(format!(
+        "--plots {}: this amb was built without the `plots` feature",
+        dir.display()
+    )))
 }
 
 /// Run `amb sensitivity`.

@@ -5,5 +5,6 @@
 
 pub mod estimate;
 pub mod measure;
+#[cfg(feature = "plots")]
 pub mod plot;
 pub mod predict;
