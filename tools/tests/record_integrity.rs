@@ -489,8 +489,12 @@ fn killed_and_recovered(attempt: u32) -> (PathBuf, f64, f64) {
         .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let text = String::from_utf8_lossy(&o.stdout);
+    // The kill lands inside a write (the unfinished tail is lost "to the end") or,
+    // rarely, between two (the last record is whole: "nothing lost"); either way the
+    // file has no summary and footer.
     assert!(
-        text.contains("truncated") && text.contains("to the end"),
+        text.contains("truncated")
+            && (text.contains("to the end") || text.contains("nothing lost")),
         "{text}"
     );
     let o = amb()
