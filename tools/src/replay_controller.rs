@@ -43,6 +43,8 @@ pub struct DiffReport {
     pub commands_replayed: usize,
     /// Accepted live tuning changes applied again at their cycles.
     pub tunes_replayed: usize,
+    /// Excitations started again at their cycles.
+    pub excitations_replayed: usize,
     /// Cycles whose current commands all match to the bit.
     pub identical_cycles: usize,
     pub current_differences: usize,
@@ -74,6 +76,7 @@ pub fn diff(rec: &Replay, ctrl: &ControllerConfig) -> Result<DiffReport, String>
             .saturating_sub(rec.samples.len() as u64),
         commands_replayed: 0,
         tunes_replayed: 0,
+        excitations_replayed: 0,
         identical_cycles: 0,
         current_differences: 0,
         state_differences: 0,
@@ -114,6 +117,16 @@ pub fn diff(rec: &Replay, ctrl: &ControllerConfig) -> Result<DiffReport, String>
             c.apply_recorded(&change)
                 .map_err(|e| format!("tuning change `{}` at cycle {}: {e}", t.change, s.cycle))?;
             r.tunes_replayed += 1;
+        }
+        // An excitation started before this cycle's step, as in the recording run.
+        if let Some(spec) = s.excitation.as_ref().and_then(|x| x.start) {
+            c.start_excitation(spec).map_err(|e| {
+                format!(
+                    "excitation at cycle {}: the replayed controller refused it: {e}",
+                    s.cycle
+                )
+            })?;
+            r.excitations_replayed += 1;
         }
         let mut input = SensorSample::new(s.cycle as u32, s.time_s);
         for j in 0..s.planes.min(input.radial_m.len()) {

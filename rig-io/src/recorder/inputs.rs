@@ -66,6 +66,25 @@ impl TuneRecord {
     }
 }
 
+/// The excitation at the summing point (`/amb/excitation`, always JSON), one message
+/// per recorded cycle while it runs: the value added (E) and the axis's output after
+/// it (V_out, the commanded current), the two signals ISO 14839-3 forms S from; the
+/// first also carries the whole spec (`start`), so that `amb replay --controller`
+/// starts the same excitation at the same cycle.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ExcitationRecord {
+    pub t_s: f64,
+    pub cycle: u64,
+    pub axis: u8,
+    /// E this cycle, A (absent on a start whose first value was not recorded).
+    pub excitation_a: Option<f64>,
+    /// V_out this cycle, A.
+    pub output_a: Option<f64>,
+    pub start: Option<amb_controller::excitation::ExcitationSpec>,
+}
+
+pub const EXCITATION_SCHEMA: &str = r#"{"title":"amb_hil.Excitation","type":"object","properties":{"t_s":{"type":"number"},"cycle":{"type":"integer"},"axis":{"type":"integer"},"excitation_a":{"type":["number","null"]},"output_a":{"type":["number","null"]},"start":{"type":["object","null"]}},"required":["t_s","cycle","axis"]}"#;
+
 fn axis_name(a: BearingAxis) -> String {
     match a {
         BearingAxis::X => "x".into(),

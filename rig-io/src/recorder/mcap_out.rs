@@ -331,11 +331,13 @@ struct EventMsg<'a> {
 }
 
 /// position, sensor, current command, current measured, speed, state, events,
-/// commands, plant truth, log, bus health, tuning.
-const CHANNELS: usize = 12;
+/// commands, plant truth, log, bus health, tuning, excitation.
+const CHANNELS: usize = 13;
 /// The tuning channel's index: JSON in either encoding (a change is rare and is read
 /// back exactly from its words).
 const TUNING: usize = 11;
+/// The excitation channel's index (JSON in either encoding).
+const EXCITATION: usize = 12;
 
 /// Fields of the largest `/bus/health` message: fault, channels, every channel's.
 const BUS_MSG_FIELDS: usize = 2 + MAX_CHANNELS * proto::BUS_QUANTITIES.len();
@@ -496,6 +498,31 @@ impl McapRecorder {
             };
             let text = format!("{}: {}", r.change, r.result);
             self.event(s, kind, &text)?;
+        }
+        if s.excitation.is_some() || s.excitation_start.is_some() {
+            let axis = s
+                .excitation_start
+                .map(|x| x.axis as u8)
+                .or(s.excitation.map(|x| x.0))
+                .unwrap_or(0);
+            let r = super::inputs::ExcitationRecord {
+                t_s: t,
+                cycle: c,
+                axis,
+                excitation_a: s.excitation.map(|x| x.1),
+                output_a: s
+                    .excitation
+                    .and_then(|x| s.current_cmd_a.get(x.0 as usize).copied()),
+                start: s.excitation_start,
+            };
+            self.put_json(EXCITATION, t, &r)?;
+            if let Some(x) = &s.excitation_start {
+                let text = format!(
+                    "excitation on axis {}: {} A peak, {:?}",
+                    x.axis, x.amplitude_a, x.shape
+                );
+                self.event(s, "excitation", &text)?;
+            }
         }
         if s.tunes_lost > 0 {
             let text = format!("{} tuning changes not recorded", s.tunes_lost);
@@ -774,6 +801,13 @@ impl McapRecorder {
         let stu = w
             .add_schema("amb_hil.TuneChange", "jsonschema", TUNE_SCHEMA.as_bytes())
             .map_err(e)?;
+        let sx = w
+            .add_schema(
+                "amb_hil.Excitation",
+                "jsonschema",
+                super::inputs::EXCITATION_SCHEMA.as_bytes(),
+            )
+            .map_err(e)?;
         let log_desc = proto::log_descriptor_set();
         let sl = w
             .add_schema(
@@ -817,6 +851,8 @@ impl McapRecorder {
             w.add_channel(sb, "/bus/health", msg_enc, &none)
                 .map_err(e)?,
             w.add_channel(stu, "/amb/tuning", "json", &none)
+                .map_err(e)?,
+            w.add_channel(sx, "/amb/excitation", "json", &none)
                 .map_err(e)?,
         ];
         let mut meta = BTreeMap::new();

@@ -28,6 +28,9 @@ pub struct ReplaySample {
     /// Live tuning changes of this cycle (`/amb/tuning`): accepted ones took effect
     /// with this cycle's step.
     pub tunes: Vec<super::inputs::TuneRecord>,
+    /// The excitation at the summing point this cycle (`/amb/excitation`); its `start`
+    /// was started before this cycle's step.
+    pub excitation: Option<super::inputs::ExcitationRecord>,
     /// Recorded outputs: position and current command per axis.
     pub position_m: Vec<f64>,
     pub current_cmd_a: Vec<f64>,
@@ -446,6 +449,12 @@ pub fn read(buf: &[u8]) -> Result<Replay, ReadError> {
                             serde_json::from_slice(&data).map_err(|e| fail(e.to_string()))?;
                         t.change().map_err(fail)?;
                         at(&mut by_cycle, t.cycle).tunes.push(t);
+                    }
+                    Some("/amb/excitation") => {
+                        let x: super::inputs::ExcitationRecord =
+                            serde_json::from_slice(&data).map_err(|e| fail(e.to_string()))?;
+                        let cycle = x.cycle;
+                        at(&mut by_cycle, cycle).excitation = Some(x);
                     }
                     Some("/bus/health") => {
                         let (cycle, fault, h) = bus_health(&data, is_proto).map_err(fail)?;

@@ -146,6 +146,7 @@ impl Recorder {
             self.carried_commands.commands_lost = r.commands_lost;
             self.carried_commands.tunes = r.tunes;
             self.carried_commands.tunes_lost = r.tunes_lost;
+            self.carried_commands.excitation_start = r.excitation_start;
             if let Some(t) = &r.truth {
                 for (c, b) in self.carried_peak_n.iter_mut().zip(t) {
                     *c = b.peak_force_n;
@@ -189,6 +190,10 @@ impl Recorder {
             .carried_commands
             .tunes_lost
             .saturating_add(s.tunes_lost);
+        // An excitation's start likewise (its values are per cycle, recorded or not).
+        if s.excitation_start.is_some() {
+            self.carried_commands.excitation_start = s.excitation_start;
+        }
         if let Some(t) = &s.truth {
             for (c, b) in self.carried_peak_n.iter_mut().zip(t) {
                 *c = c.max(b.peak_force_n);
@@ -210,6 +215,7 @@ impl Recorder {
         r.commands_lost = self.carried_commands.commands_lost;
         r.tunes = self.carried_commands.tunes;
         r.tunes_lost = self.carried_commands.tunes_lost;
+        r.excitation_start = self.carried_commands.excitation_start;
         self.carried = (0, 0);
         self.carried_commands = RecordSample::default();
         Some(r)

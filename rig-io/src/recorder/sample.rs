@@ -4,6 +4,7 @@
 //! so that a record replays the controller exactly (`amb replay --controller`).
 
 use crate::bus_health::ChannelsHealth;
+use amb_controller::excitation::ExcitationSpec;
 use amb_controller::layout::{MAX_AXES, MAX_SENSOR_PLANES};
 use amb_controller::tuning::Change;
 use amb_controller::OperatorCommand;
@@ -113,6 +114,11 @@ pub struct RecordSample {
     /// Live tuning changes of this cycle (see [`TuneEvent`]).
     pub tunes: [Option<TuneEvent>; MAX_SAMPLE_TUNES],
     pub tunes_lost: u8,
+    /// An excitation started before this cycle's step (its first value is added in
+    /// it): the whole spec, so that a replay starts the same one here.
+    pub excitation_start: Option<ExcitationSpec>,
+    /// The excitation added at the summing point this cycle: (control axis, A).
+    pub excitation: Option<(u8, f64)>,
     /// Plant truth for this cycle, when a co-simulated plant sends it.
     pub truth: Option<[BearingTruth; TRUTH_BEARINGS]>,
     /// Bearings the truth covers.

@@ -174,6 +174,8 @@ pub struct ControllerSide {
     ended: Option<RunEnd>,
     /// An end asked for from outside ([`ControllerSide::end_run`]), for the next cycle.
     end_requested: Option<RunEnd>,
+    /// An excitation started since the last step, for that step's record sample.
+    excitation_started: Option<amb_controller::excitation::ExcitationSpec>,
     /// The bus as the link last reported it (per channel), the fault it showed, and how
     /// many times it became faulty.
     bus_health: Option<ChannelsHealth>,
@@ -218,6 +220,7 @@ impl Clone for ControllerSide {
             measured_a: self.measured_a,
             ended: self.ended,
             end_requested: self.end_requested,
+            excitation_started: self.excitation_started,
             bus_health: self.bus_health,
             bus_fault: self.bus_fault,
             bus_faults: self.bus_faults,
@@ -272,6 +275,7 @@ impl ControllerSide {
             measured_a: [0.0; 5],
             ended: None,
             end_requested: None,
+            excitation_started: None,
             bus_health: None,
             bus_fault: None,
             bus_faults: 0,
@@ -440,6 +444,18 @@ impl ControllerSide {
         if self.ended.is_none() {
             self.end_requested = Some(RunEnd::ScenarioEnd);
         }
+    }
+
+    /// Start an excitation at the summing point with the next step
+    /// (`Controller::start_excitation`); the record holds its spec at that step, so
+    /// that `amb replay --controller` starts the same one there.
+    pub fn start_excitation(
+        &mut self,
+        spec: amb_controller::excitation::ExcitationSpec,
+    ) -> Result<(), amb_controller::controller::ExcitationRefusal> {
+        self.controller.start_excitation(spec)?;
+        self.excitation_started = Some(spec);
+        Ok(())
     }
 
     /// An operator command now (before the next step), bypassing the bus.
@@ -710,6 +726,7 @@ impl ControllerSide {
                 _ => {}
             }
         }
+        let excitation_start = self.excitation_started.take();
         if let Some(r) = &mut self.recorder {
             let mut valid = 0u8;
             for j in 0..sample.radial_valid.len().min(2) {
@@ -746,6 +763,8 @@ impl ControllerSide {
                 alarm_raised: raised,
                 bus: self.bus_health,
                 bus_fault: self.bus_fault.is_some(),
+                excitation_start,
+                excitation: cmd.excitation.map(|(a, x)| (a as u8, x)),
                 ..RecordSample::default()
             };
             for e in cmd.events.events.iter() {

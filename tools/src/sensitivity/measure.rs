@@ -406,8 +406,7 @@ impl<'a> Session<'a> {
                             periods: self.total_periods,
                         },
                     };
-                    side.controller_mut()
-                        .start_excitation(spec)
+                    side.start_excitation(spec)
                         .map_err(|source| MeasureError::Refused { axis, source })?;
                     let Some(exc) = side.controller().excitation().cloned() else {
                         return Err(Self::not_ready("accept the excitation", side));
