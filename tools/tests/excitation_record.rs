@@ -7,13 +7,13 @@
 //! the same excitation at the same cycle: the run replays bit-identically. Without the
 //! start, the replay first differs exactly at that cycle, on that axis.
 
+mod support;
+
 use amb_controller::excitation::{ExcitationSpec, Shape};
-use amb_tools::closed_loop::run::LinkConfig;
-use amb_tools::closed_loop::ClosedLoop;
-use amb_tools::cosim::setup::{recorder_config, RecordSettings, RigSetup};
+use amb_tools::cosim::setup::RigSetup;
 use amb_tools::cosim::Scenario;
 use amb_tools::sensitivity::estimate::estimate;
-use rig_io::recorder::mcap_out::{RecordCompression, RecordEncoding};
+use rig_io::recorder::mcap_out::RecordEncoding;
 use std::path::{Path, PathBuf};
 
 fn root() -> PathBuf {
@@ -40,7 +40,6 @@ do = "levitate"
 fn the_excitation_is_recorded_and_replays_bit_identically() {
     let setup = RigSetup::load(&root().join("configs/rigs/expander.toml")).unwrap();
     let scenario = Scenario::from_toml_str(HOLD, "hold").unwrap();
-    let loop_hz = setup.controller.loop_rate_hz;
     let spec = ExcitationSpec {
         axis: 0,
         amplitude_a: 0.12,
@@ -57,31 +56,7 @@ fn the_excitation_is_recorded_and_replays_bit_identically() {
             "amb-exc-record-{}-{encoding:?}",
             std::process::id()
         ));
-        let _ = std::fs::remove_dir_all(&dir);
-        let settings = RecordSettings {
-            dir: dir.clone(),
-            rate_hz: loop_hz,
-            pretrigger_s: 0.0,
-            length_s: 2.0,
-            until_stopped: true,
-            from_start: true,
-            encoding,
-            compression: RecordCompression::None,
-            keep: 10,
-        };
-        let record = recorder_config(&settings, &setup.rig, setup.text.clone(), loop_hz).unwrap();
-        let mut cl = ClosedLoop::with_link(
-            &setup.rig,
-            &setup.controller,
-            &scenario,
-            &setup.file(),
-            LinkConfig {
-                bus: setup.bus.clone(),
-                record: Some(record),
-                ..LinkConfig::default()
-            },
-        )
-        .unwrap();
+        let mut cl = support::recorded_from_start(&setup, &scenario, encoding, &dir);
         cl.run_until(0.8, &mut |_, _, _| Ok(())).unwrap();
         cl.sides().1.start_excitation(spec).unwrap();
         let exc = cl.controller().excitation().unwrap().clone();

@@ -8,11 +8,11 @@
 //! bit. Without the kp event the replay first differs exactly at its cycle (the first
 //! step with the new gain), and only on axis 2.
 
-use amb_tools::closed_loop::run::LinkConfig;
-use amb_tools::closed_loop::ClosedLoop;
-use amb_tools::cosim::setup::{recorder_config, RecordSettings, RigSetup};
+mod support;
+
+use amb_tools::cosim::setup::RigSetup;
 use amb_tools::cosim::Scenario;
-use rig_io::recorder::mcap_out::{RecordCompression, RecordEncoding};
+use rig_io::recorder::mcap_out::RecordEncoding;
 use std::path::{Path, PathBuf};
 
 fn root() -> PathBuf {
@@ -23,37 +23,12 @@ fn root() -> PathBuf {
 fn a_run_with_live_changes_is_recorded_and_replays_bit_identically() {
     let setup = RigSetup::load(&root().join("configs/rigs/expander.toml")).unwrap();
     let scenario = Scenario::load(&root().join("tests/fixtures/expander-tune.toml")).unwrap();
-    let loop_hz = setup.controller.loop_rate_hz;
     for encoding in [RecordEncoding::Protobuf, RecordEncoding::Json] {
         let dir = std::env::temp_dir().join(format!(
             "amb-tune-record-{}-{encoding:?}",
             std::process::id()
         ));
-        let _ = std::fs::remove_dir_all(&dir);
-        let settings = RecordSettings {
-            dir: dir.clone(),
-            rate_hz: loop_hz,
-            pretrigger_s: 0.0,
-            length_s: 2.0,
-            until_stopped: true,
-            from_start: true,
-            encoding,
-            compression: RecordCompression::None,
-            keep: 10,
-        };
-        let record = recorder_config(&settings, &setup.rig, setup.text.clone(), loop_hz).unwrap();
-        let mut cl = ClosedLoop::with_link(
-            &setup.rig,
-            &setup.controller,
-            &scenario,
-            &setup.file(),
-            LinkConfig {
-                bus: setup.bus.clone(),
-                record: Some(record),
-                ..LinkConfig::default()
-            },
-        )
-        .unwrap();
+        let mut cl = support::recorded_from_start(&setup, &scenario, encoding, &dir);
         cl.run_until(2.0, &mut |_, _, _| Ok(())).unwrap();
         let (_, c) = cl.sides();
         let lines = c.lines().join("\n");

@@ -107,3 +107,46 @@ pub fn json(o: &Output, what: &str) -> Value {
         )
     })
 }
+
+/// The in-process closed loop of `setup` running `scenario`, with the drop recorder at
+/// the loop rate writing into `dir` (emptied first) from cycle 0 until the run stops:
+/// a record that `amb replay --controller` reproduces to the bit.
+pub fn recorded_from_start(
+    setup: &amb_tools::cosim::setup::RigSetup,
+    scenario: &amb_tools::cosim::Scenario,
+    encoding: rig_io::recorder::mcap_out::RecordEncoding,
+    dir: &Path,
+) -> amb_tools::closed_loop::ClosedLoop {
+    let _ = std::fs::remove_dir_all(dir);
+    let loop_hz = setup.controller.loop_rate_hz;
+    let settings = amb_tools::cosim::setup::RecordSettings {
+        dir: dir.to_path_buf(),
+        rate_hz: loop_hz,
+        pretrigger_s: 0.0,
+        length_s: 2.0,
+        until_stopped: true,
+        from_start: true,
+        encoding,
+        compression: rig_io::recorder::mcap_out::RecordCompression::None,
+        keep: 10,
+    };
+    let record = amb_tools::cosim::setup::recorder_config(
+        &settings,
+        &setup.rig,
+        setup.text.clone(),
+        loop_hz,
+    )
+    .unwrap();
+    amb_tools::closed_loop::ClosedLoop::with_link(
+        &setup.rig,
+        &setup.controller,
+        scenario,
+        &setup.file(),
+        amb_tools::closed_loop::run::LinkConfig {
+            bus: setup.bus.clone(),
+            record: Some(record),
+            ..Default::default()
+        },
+    )
+    .unwrap()
+}
