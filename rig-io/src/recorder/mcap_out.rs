@@ -382,9 +382,9 @@ impl McapRecorder {
     }
 
     fn put<T: Serialize + ToProto>(&mut self, k: usize, t_s: f64, m: &T) -> Result<(), String> {
-        let Some(o) = self.open.as_mut() else {
+        if self.open.is_none() {
             return Ok(());
-        };
+        }
         self.buf.clear();
         match self.info.encoding {
             RecordEncoding::Protobuf => m.to_proto(&mut self.buf),
@@ -392,27 +392,24 @@ impl McapRecorder {
                 serde_json::to_writer(&mut self.buf, m).map_err(|e| e.to_string())?
             }
         }
-        o.seq = o.seq.wrapping_add(1);
-        let t_ns = (t_s.max(0.0) * 1e9).round() as u64;
-        o.w.write_to_known_channel(
-            &MessageHeader {
-                channel_id: o.ch[k],
-                sequence: o.seq,
-                log_time: t_ns,
-                publish_time: t_ns,
-            },
-            &self.buf,
-        )
-        .map_err(|e| format!("{}: {e}", o.path.display()))
+        self.write_buf(k, t_s)
     }
 
     /// One JSON message on channel `k`, whatever the file's encoding.
     fn put_json<T: Serialize>(&mut self, k: usize, t_s: f64, m: &T) -> Result<(), String> {
+        if self.open.is_none() {
+            return Ok(());
+        }
+        self.buf.clear();
+        serde_json::to_writer(&mut self.buf, m).map_err(|e| e.to_string())?;
+        self.write_buf(k, t_s)
+    }
+
+    /// The encoded message in `buf` on channel `k` at `t_s`, the next sequence number.
+    fn write_buf(&mut self, k: usize, t_s: f64) -> Result<(), String> {
         let Some(o) = self.open.as_mut() else {
             return Ok(());
         };
-        self.buf.clear();
-        serde_json::to_writer(&mut self.buf, m).map_err(|e| e.to_string())?;
         o.seq = o.seq.wrapping_add(1);
         let t_ns = (t_s.max(0.0) * 1e9).round() as u64;
         o.w.write_to_known_channel(
