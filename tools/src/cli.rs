@@ -167,6 +167,9 @@ enum Cmd {
     /// Each radial axis's sensitivity function per ISO 14839-3, measured with the
     /// controller's excitation in the co-simulated loop, against the linear prediction.
     Sensitivity(crate::cmd_sensitivity::SensitivityArgs),
+    /// The bearing logbook: what every drop took from each backup bearing (SQLite):
+    /// install a bearing set, add drops, show the history and advice, report trends.
+    Logbook(crate::cmd_logbook::LogbookArgs),
     /// Bus utilities: candump logs, playback, bus load, interface check, the DBC file.
     #[command(subcommand)]
     Bus(crate::cmd_bus::BusCmd),
@@ -308,6 +311,7 @@ pub fn main() -> ExitCode {
         Cmd::Sensitivity(a) => {
             crate::cmd_sensitivity::cmd_sensitivity(&a).map_err(|e| e.to_string())
         }
+        Cmd::Logbook(a) => crate::cmd_logbook::cmd_logbook(&a).map_err(|e| e.to_string()),
         Cmd::Plant(a) => crate::cmd_bus::cmd_plant(&a),
         // Exit 1 when it refuses the bus (its start check), 2 for bad input.
         Cmd::Controller(a) => run_time!(crate::cmd_bus::cmd_controller(&a)),

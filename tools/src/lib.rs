@@ -16,6 +16,7 @@ pub mod cmd_analyze;
 pub mod cmd_bench;
 pub mod cmd_bus;
 pub mod cmd_campaign;
+pub mod cmd_logbook;
 pub mod cmd_cluster;
 pub mod cmd_modes;
 pub mod cmd_replay;
@@ -25,6 +26,7 @@ pub mod cmd_validate;
 pub mod console;
 pub mod cosim;
 pub mod drop_sim;
+pub mod logbook;
 pub mod mcap_log;
 pub mod output;
 #[cfg(feature = "plots")]

@@ -7,6 +7,7 @@
 //! - [`loads`]: peak loads, L10, P_m, L10h, utilisation;
 //! - [`dval`]: D_val and displacements;
 //! - [`motion`]: phases, whirl direction, FFT, synchronisation;
+//! - [`wear`]: condition indicators (friction identified, race-speed decay);
 //! - [`report`]: the [`Report`] (JSON layout in docs/analyze-json.md) and its printout.
 //!
 //! [`analyze`] puts them together.
@@ -16,6 +17,7 @@ pub mod loads;
 pub mod motion;
 pub mod record;
 pub mod report;
+pub mod wear;
 
 pub use record::DropRecord;
 pub use report::Report;
@@ -132,6 +134,7 @@ fn bearing_report(
     let position = PositionReport {
         trajectory_length_m: length,
         d_val: length / info.clearance_m,
+        v_val: dval::v_val(&b.t_s, &b.x_m, &b.y_m, info.clearance_m),
         max_displacement_m: max_r,
         max_displacement_time_s: b.t_s[i_r],
         max_penetration_m: pen.value,
@@ -345,6 +348,7 @@ fn bearing_report(
         turns: p.orbit_turns,
     });
     let speed_at_drop = rec.rotor.speed_rad_s[0].abs();
+    let mut last_sync: Option<(usize, f64)> = None;
     let n_sync = sync_times.iter().filter(|t| t.is_some()).count();
     let sync = if sync_times.is_empty() {
         SyncReport {
@@ -387,6 +391,7 @@ fn bearing_report(
                 (0usize, f64::NEG_INFINITY),
                 |a, b| if b.1 > a.1 { b } else { a },
             );
+        last_sync = Some((ilast, tlast));
         let w = interpolate(&rec.rotor.t_s, &rec.rotor.speed_rad_s, &[tlast])[0].abs();
         let loss = speed_at_drop - w;
         SyncReport {
@@ -412,6 +417,7 @@ fn bearing_report(
         phases,
         sync,
     };
+    let condition = wear::condition(b, bushing, last_sync);
 
     BearingReport {
         name: info.name.clone(),
@@ -430,6 +436,7 @@ fn bearing_report(
         contacts,
         life,
         motion,
+        condition,
     }
 }
 

@@ -67,6 +67,8 @@ pub struct BearingReport {
     pub contacts: Vec<ContactReport>,
     pub life: LifeReport,
     pub motion: MotionReport,
+    /// Condition indicators the logbook compares across drops.
+    pub condition: super::wear::ConditionReport,
 }
 
 /// D_val and displacements (000_… 6.1, 001_… 5.3).
@@ -76,6 +78,8 @@ pub struct PositionReport {
     pub trajectory_length_m: f64,
     /// trajectory_length_m / clearance_m.
     pub d_val: f64,
+    /// Hodograph length of the rotor centre / clearance_m, 1/s (`dval::v_val`).
+    pub v_val: f64,
     /// Largest √(x² + y²), m.
     pub max_displacement_m: f64,
     pub max_displacement_time_s: f64,
@@ -293,9 +297,10 @@ impl Report {
             let p = &b.position;
             let _ = writeln!(
                 w,
-                "  position: D_val {:.1} (trajectory {:.2} mm), max displacement {:.4} mm at {:.4} s, max penetration {:.4} mm at {:.4} s, allowed {}: {}",
+                "  position: D_val {:.1} (trajectory {:.2} mm), V_val {:.0} 1/s, max displacement {:.4} mm at {:.4} s, max penetration {:.4} mm at {:.4} s, allowed {}: {}",
                 p.d_val,
                 p.trajectory_length_m * 1e3,
+                p.v_val,
                 p.max_displacement_m * 1e3,
                 p.max_displacement_time_s,
                 p.max_penetration_m * 1e3,
@@ -416,6 +421,19 @@ impl Report {
                 opt(sy.speed_at_sync_rpm, |v| format!("{v:.0}")),
                 opt(sy.speed_loss_fraction, |v| format!("{:.2} %", v * 100.0)),
                 sy.reason
+                    .as_ref()
+                    .map_or(String::new(), |r| format!(" ({r})"))
+            );
+            let cd = &b.condition;
+            let _ = writeln!(
+                w,
+                "  condition: friction {}{}; race-speed decay {}{}",
+                opt(cd.friction_coefficient, |v| format!("{v:.4}")),
+                cd.friction_reason
+                    .as_ref()
+                    .map_or(String::new(), |r| format!(" ({r})")),
+                opt(cd.race_decay_rate_1_s, |v| format!("{v:.4} 1/s")),
+                cd.decay_reason
                     .as_ref()
                     .map_or(String::new(), |r| format!(" ({r})"))
             );

@@ -1,0 +1,500 @@
+//! # amb-logbook
+//!
+//! The bearing logbook: one SQLite file (docs/logbook.md) that keeps, per rig, its
+//! backup-bearing sets and one append-only row per drop and bearing — what each drop
+//! took from each physical bearing — and judges the history: the Miner sum of the L10
+//! use, the overloads, the drops left and the condition changes across drops.
+//!
+//! - [`schema`]: tables, triggers and versioned migrations;
+//! - [`entry`]: the stored types;
+//! - [`condition`]: the modified z-score comparison of a drop with its peers;
+//! - [`summary`]: a set's summary, advice and trend;
+//! - [`time`]: UTC stamps.
+//!
+//! Every write is one SQLite transaction (rollback journal, `synchronous = FULL`): a
+//! writer killed at any point leaves the rows committed before it and none of the
+//! record it was adding.
+
+pub mod condition;
+pub mod entry;
+pub mod error;
+pub mod schema;
+pub mod summary;
+pub mod time;
+
+pub use entry::{Added, BearingSet, DropEntry, DropRow, NewSet};
+pub use error::LogbookError;
+pub use summary::SetSummary;
+
+use rusqlite::{params, Connection, OptionalExtension};
+use std::path::{Path, PathBuf};
+
+/// An open logbook.
+pub struct Logbook {
+    conn: Connection,
+    path: PathBuf,
+}
+
+const SET_COLUMNS: &str = "id, rig, bearing, serial, installed_utc, replaced_utc, utilisation_limit, dynamic_factor, max_overloads, max_drops, note";
+const ROW_COLUMNS: &str = "id, set_id, added_utc, rig, bearing, record_hash, record_path, record_time_utc, speed_rpm, peak_load_n, load_ratio_c0, utilisation, d_val, v_val, sync_time_s, speed_loss_rpm, friction_coefficient, race_decay_rate_1_s, whirl_onset_s, whirl_frequency_hz, whirl_direction, verdict";
+
+fn set_from(r: &rusqlite::Row<'_>) -> rusqlite::Result<BearingSet> {
+    Ok(BearingSet {
+        id: r.get(0)?,
+        rig: r.get(1)?,
+        bearing: r.get(2)?,
+        serial: r.get(3)?,
+        installed_utc: r.get(4)?,
+        replaced_utc: r.get(5)?,
+        utilisation_limit: r.get(6)?,
+        dynamic_factor: r.get(7)?,
+        max_overloads: r.get(8)?,
+        max_drops: r.get(9)?,
+        note: r.get(10)?,
+    })
+}
+
+fn row_from(r: &rusqlite::Row<'_>) -> rusqlite::Result<DropRow> {
+    Ok(DropRow {
+        id: r.get(0)?,
+        set_id: r.get(1)?,
+        drop_number: 0,
+        added_utc: r.get(2)?,
+        entry: DropEntry {
+            rig: r.get(3)?,
+            bearing: r.get(4)?,
+            record_hash: r.get(5)?,
+            record_path: r.get(6)?,
+            record_time_utc: r.get(7)?,
+            speed_rpm: r.get(8)?,
+            peak_load_n: r.get(9)?,
+            load_ratio_c0: r.get(10)?,
+            utilisation: r.get(11)?,
+            d_val: r.get(12)?,
+            v_val: r.get(13)?,
+            sync_time_s: r.get(14)?,
+            speed_loss_rpm: r.get(15)?,
+            friction_coefficient: r.get(16)?,
+            race_decay_rate_1_s: r.get(17)?,
+            whirl_onset_s: r.get(18)?,
+            whirl_frequency_hz: r.get(19)?,
+            whirl_direction: r.get(20)?,
+            verdict: r.get(21)?,
+        },
+    })
+}
+
+fn finite(what: &str, v: f64) -> Result<(), LogbookError> {
+    if v.is_finite() {
+        Ok(())
+    } else {
+        Err(LogbookError::Input {
+            what: what.into(),
+            detail: format!("{v} is not a finite number"),
+        })
+    }
+}
+
+impl Logbook {
+    /// Open the logbook at `path`, creating it (and migrating its schema) as needed. A
+    /// file that is not a logbook, or is damaged, or has a newer schema is refused and
+    /// left as it is.
+    pub fn open(path: &Path) -> Result<Logbook, LogbookError> {
+        let corrupt = |e: rusqlite::Error| LogbookError::Corrupt {
+            path: path.to_path_buf(),
+            detail: e.to_string(),
+        };
+        let mut conn = Connection::open(path).map_err(|e| LogbookError::Open {
+            path: path.to_path_buf(),
+            detail: e.to_string(),
+        })?;
+        // A damaged file shows here: SQLite reads the header and checks every page.
+        let check: String = conn
+            .query_row("PRAGMA quick_check", [], |r| r.get(0))
+            .map_err(corrupt)?;
+        if check != "ok" {
+            return Err(LogbookError::Corrupt {
+                path: path.to_path_buf(),
+                detail: format!("integrity check: {check}"),
+            });
+        }
+        conn.pragma_update(None, "journal_mode", "DELETE")
+            .map_err(corrupt)?;
+        conn.pragma_update(None, "synchronous", "FULL")
+            .map_err(corrupt)?;
+        conn.pragma_update(None, "foreign_keys", "ON")
+            .map_err(corrupt)?;
+        conn.busy_timeout(std::time::Duration::from_secs(10))?;
+        let v = schema::version(&conn).map_err(corrupt)?;
+        if v > schema::VERSION {
+            return Err(LogbookError::NewerSchema {
+                path: path.to_path_buf(),
+                found: v,
+                known: schema::VERSION,
+            });
+        }
+        if v == 0 {
+            // A version-0 file must be empty (a new file): anything else is not ours.
+            let tables: i64 = conn
+                .query_row("SELECT count(*) FROM sqlite_master", [], |r| r.get(0))
+                .map_err(corrupt)?;
+            if tables > 0 {
+                return Err(LogbookError::Corrupt {
+                    path: path.to_path_buf(),
+                    detail: "an SQLite database, but not an amb logbook (no schema version)".into(),
+                });
+            }
+        }
+        schema::migrate(&mut conn, v)?;
+        Ok(Logbook {
+            conn,
+            path: path.to_path_buf(),
+        })
+    }
+
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    /// Start a new bearing set in its position; the set installed there before (if
+    /// any) is marked replaced at the new one's install time.
+    pub fn install(&mut self, s: &NewSet) -> Result<BearingSet, LogbookError> {
+        let bad = |what: &str, detail: String| LogbookError::Input {
+            what: what.into(),
+            detail,
+        };
+        for (what, v) in [("rig", &s.rig), ("bearing", &s.bearing), ("serial", &s.serial)] {
+            if v.trim().is_empty() {
+                return Err(bad(what, "must not be empty".into()));
+            }
+        }
+        if !time::is_utc_stamp(&s.installed_utc) {
+            return Err(bad(
+                "install date",
+                format!("`{}` is not YYYY-MM-DD or YYYY-MM-DDTHH:MM:SSZ", s.installed_utc),
+            ));
+        }
+        finite("utilisation limit", s.utilisation_limit)?;
+        finite("dynamic factor", s.dynamic_factor)?;
+        if s.utilisation_limit <= 0.0 {
+            return Err(bad("utilisation limit", format!("{} must be > 0", s.utilisation_limit)));
+        }
+        if s.dynamic_factor <= 0.0 {
+            return Err(bad("dynamic factor", format!("{} must be > 0", s.dynamic_factor)));
+        }
+        if s.max_overloads < 1 {
+            return Err(bad("max overloads", format!("{} must be at least 1", s.max_overloads)));
+        }
+        if s.max_drops.is_some_and(|m| m < 1) {
+            return Err(bad("max drops", "must be at least 1".into()));
+        }
+        let tx = self.conn.transaction()?;
+        let serial_taken: Option<i64> = tx
+            .query_row(
+                "SELECT id FROM bearing_set WHERE rig = ?1 AND serial = ?2",
+                params![s.rig, s.serial],
+                |r| r.get(0),
+            )
+            .optional()?;
+        if serial_taken.is_some() {
+            return Err(bad(
+                "serial",
+                format!("`{}` is already in this logbook for rig `{}`", s.serial, s.rig),
+            ));
+        }
+        tx.execute(
+            "UPDATE bearing_set SET replaced_utc = ?3 WHERE rig = ?1 AND bearing = ?2 AND replaced_utc IS NULL",
+            params![s.rig, s.bearing, s.installed_utc],
+        )?;
+        tx.execute(
+            "INSERT INTO bearing_set (rig, bearing, serial, installed_utc, utilisation_limit, dynamic_factor, max_overloads, max_drops, note) VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9)",
+            params![
+                s.rig,
+                s.bearing,
+                s.serial,
+                s.installed_utc,
+                s.utilisation_limit,
+                s.dynamic_factor,
+                s.max_overloads,
+                s.max_drops,
+                s.note
+            ],
+        )?;
+        let id = tx.last_insert_rowid();
+        let set = tx.query_row(
+            &format!("SELECT {SET_COLUMNS} FROM bearing_set WHERE id = ?1"),
+            [id],
+            set_from,
+        )?;
+        tx.commit()?;
+        Ok(set)
+    }
+
+    /// Add the entries of one record (one per bearing) in one transaction: all or
+    /// none. An entry whose record the position already holds is counted as a
+    /// duplicate and not added again. Every entry's position needs an installed set.
+    pub fn add_record(&mut self, entries: &[DropEntry]) -> Result<Added, LogbookError> {
+        for e in entries {
+            for (what, v) in [("speed", e.speed_rpm), ("D_val", e.d_val), ("V_val", e.v_val)] {
+                finite(&format!("{what} of {} in {}", e.bearing, e.record_path), v)?;
+            }
+            if !matches!(e.verdict.as_str(), "pass" | "fail" | "unknown") {
+                return Err(LogbookError::Input {
+                    what: "verdict".into(),
+                    detail: format!("`{}` is not pass, fail or unknown", e.verdict),
+                });
+            }
+        }
+        let added_utc = time::now_utc();
+        let tx = self.conn.transaction()?;
+        let mut out = Added::default();
+        for e in entries {
+            let set: Option<i64> = tx
+                .query_row(
+                    "SELECT id FROM bearing_set WHERE rig = ?1 AND bearing = ?2 AND replaced_utc IS NULL",
+                    params![e.rig, e.bearing],
+                    |r| r.get(0),
+                )
+                .optional()?;
+            let Some(set) = set else {
+                return Err(LogbookError::NoBearingSet {
+                    rig: e.rig.clone(),
+                    bearing: e.bearing.clone(),
+                });
+            };
+            let n = tx.execute(
+                "INSERT INTO drop_row (set_id, rig, bearing, record_hash, record_path, record_time_utc, added_utc, speed_rpm, peak_load_n, load_ratio_c0, utilisation, d_val, v_val, sync_time_s, speed_loss_rpm, friction_coefficient, race_decay_rate_1_s, whirl_onset_s, whirl_frequency_hz, whirl_direction, verdict)
+                 VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, ?11, ?12, ?13, ?14, ?15, ?16, ?17, ?18, ?19, ?20, ?21)
+                 ON CONFLICT (rig, bearing, record_hash) DO NOTHING",
+                params![
+                    set,
+                    e.rig,
+                    e.bearing,
+                    e.record_hash,
+                    e.record_path,
+                    e.record_time_utc,
+                    added_utc,
+                    e.speed_rpm,
+                    e.peak_load_n,
+                    e.load_ratio_c0,
+                    e.utilisation,
+                    e.d_val,
+                    e.v_val,
+                    e.sync_time_s,
+                    e.speed_loss_rpm,
+                    e.friction_coefficient,
+                    e.race_decay_rate_1_s,
+                    e.whirl_onset_s,
+                    e.whirl_frequency_hz,
+                    e.whirl_direction,
+                    e.verdict
+                ],
+            )?;
+            if n == 0 {
+                out.duplicates += 1;
+            } else {
+                out.rows += 1;
+            }
+        }
+        tx.commit()?;
+        Ok(out)
+    }
+
+    /// Whether the logbook holds the record `hash` (for any bearing).
+    pub fn has_record(&self, hash: &str) -> Result<bool, LogbookError> {
+        Ok(self
+            .conn
+            .query_row(
+                "SELECT 1 FROM drop_row WHERE record_hash = ?1 LIMIT 1",
+                [hash],
+                |_| Ok(()),
+            )
+            .optional()?
+            .is_some())
+    }
+
+    /// Every bearing set, installed and replaced, by rig, bearing and install order.
+    pub fn sets(&self) -> Result<Vec<BearingSet>, LogbookError> {
+        let mut st = self.conn.prepare(&format!(
+            "SELECT {SET_COLUMNS} FROM bearing_set ORDER BY rig, bearing, id"
+        ))?;
+        let v = st.query_map([], set_from)?.collect::<Result<Vec<_>, _>>()?;
+        Ok(v)
+    }
+
+    /// The drops of a set in the order they were added, numbered from 1.
+    pub fn rows(&self, set_id: i64) -> Result<Vec<DropRow>, LogbookError> {
+        let mut st = self.conn.prepare(&format!(
+            "SELECT {ROW_COLUMNS} FROM drop_row WHERE set_id = ?1 ORDER BY id"
+        ))?;
+        let mut v = st.query_map([set_id], row_from)?.collect::<Result<Vec<_>, _>>()?;
+        for (i, r) in v.iter_mut().enumerate() {
+            r.drop_number = i + 1;
+        }
+        Ok(v)
+    }
+
+    /// The summaries of the sets in use (or, with `all`, of every set), optionally
+    /// only of one bearing position.
+    pub fn summaries(
+        &self,
+        bearing: Option<&str>,
+        all: bool,
+    ) -> Result<Vec<SetSummary>, LogbookError> {
+        let sets = self.sets()?;
+        if let Some(b) = bearing {
+            if !sets.iter().any(|s| s.bearing == b) {
+                let mut known: Vec<String> = sets.iter().map(|s| s.bearing.clone()).collect();
+                known.dedup();
+                return Err(LogbookError::UnknownBearing {
+                    rig: None,
+                    bearing: b.into(),
+                    known: if known.is_empty() {
+                        "none yet".into()
+                    } else {
+                        known.join(", ")
+                    },
+                });
+            }
+        }
+        let mut out = Vec::new();
+        for s in sets {
+            if bearing.is_some_and(|b| b != s.bearing) || (!all && s.replaced_utc.is_some()) {
+                continue;
+            }
+            let rows = self.rows(s.id)?;
+            out.push(summary::summarise(&s, &rows));
+        }
+        Ok(out)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    pub(crate) fn entry(bearing: &str, hash: &str, u: f64) -> DropEntry {
+        DropEntry {
+            rig: "rig".into(),
+            bearing: bearing.into(),
+            record_hash: hash.into(),
+            record_path: format!("{hash}.mcap"),
+            record_time_utc: "2026-12-25T00:00:00Z".into(),
+            speed_rpm: 6000.0,
+            peak_load_n: Some(1000.0),
+            load_ratio_c0: Some(0.5),
+            utilisation: Some(u),
+            d_val: 10.0,
+            v_val: 100.0,
+            sync_time_s: Some(0.1),
+            speed_loss_rpm: Some(10.0),
+            friction_coefficient: Some(0.1),
+            race_decay_rate_1_s: None,
+            whirl_onset_s: None,
+            whirl_frequency_hz: None,
+            whirl_direction: None,
+            verdict: "pass".into(),
+        }
+    }
+
+    pub(crate) fn new_set(bearing: &str, serial: &str) -> NewSet {
+        NewSet {
+            rig: "rig".into(),
+            bearing: bearing.into(),
+            serial: serial.into(),
+            installed_utc: "2026-12-01".into(),
+            utilisation_limit: 1.0,
+            dynamic_factor: 1.6,
+            max_overloads: 1,
+            max_drops: Some(3),
+            note: String::new(),
+        }
+    }
+
+    fn temp(name: &str) -> PathBuf {
+        let d = std::env::temp_dir().join(format!("amb-logbook-{}-{name}", std::process::id()));
+        let _ = std::fs::remove_file(&d);
+        d
+    }
+
+    #[test]
+    fn rows_are_append_only_and_counted_once() {
+        let p = temp("append");
+        let mut lb = Logbook::open(&p).unwrap();
+        lb.install(&new_set("a", "S1")).unwrap();
+        assert_eq!(lb.add_record(&[entry("a", "h1", 0.01)]).unwrap().rows, 1);
+        let again = lb.add_record(&[entry("a", "h1", 0.01)]).unwrap();
+        assert_eq!((again.rows, again.duplicates), (0, 1));
+        for sql in ["UPDATE drop_row SET utilisation = 0", "DELETE FROM drop_row"] {
+            let e = lb.conn.execute(sql, []).unwrap_err().to_string();
+            assert!(e.contains("append-only"), "{e}");
+        }
+        // A new set in the position: the old one is replaced; the same record is still
+        // a duplicate there.
+        lb.install(&new_set("a", "S2")).unwrap();
+        assert_eq!(lb.add_record(&[entry("a", "h1", 0.01)]).unwrap().duplicates, 1);
+        let sets = lb.sets().unwrap();
+        assert_eq!(sets.len(), 2);
+        assert_eq!(sets[0].replaced_utc.as_deref(), Some("2026-12-01"));
+        assert!(lb.install(&new_set("b", "S2")).is_err(), "a serial is one set");
+        let _ = std::fs::remove_file(&p);
+    }
+
+    #[test]
+    fn a_record_is_all_or_nothing() {
+        let p = temp("atomic");
+        let mut lb = Logbook::open(&p).unwrap();
+        lb.install(&new_set("a", "S1")).unwrap();
+        // `b` has no set: the whole record is refused, `a`'s entry included.
+        let e = lb
+            .add_record(&[entry("a", "h1", 0.01), entry("b", "h1", 0.01)])
+            .unwrap_err();
+        assert!(matches!(e, LogbookError::NoBearingSet { .. }), "{e}");
+        assert_eq!(lb.rows(1).unwrap().len(), 0);
+        let _ = std::fs::remove_file(&p);
+    }
+
+    #[test]
+    fn advice_at_the_limits() {
+        let p = temp("advice");
+        let mut lb = Logbook::open(&p).unwrap();
+        lb.install(&new_set("a", "S1")).unwrap();
+        for (k, u) in [0.2, 0.3].iter().enumerate() {
+            lb.add_record(&[entry("a", &format!("h{k}"), *u)]).unwrap();
+        }
+        let s = &lb.summaries(None, false).unwrap()[0];
+        assert!((s.utilisation_sum - 0.5).abs() < 1e-12);
+        assert_eq!(s.remaining_drops_by_count, Some(1));
+        assert!((s.remaining_drops_by_utilisation.unwrap() - 2.0).abs() < 1e-12);
+        assert!(s.advice.is_empty());
+        let mut over = entry("a", "h9", 0.1);
+        over.load_ratio_c0 = Some(1.7);
+        lb.add_record(&[over]).unwrap();
+        let s = &lb.summaries(Some("a"), false).unwrap()[0];
+        assert_eq!((s.above_c0, s.above_dynamic_limit), (1, 1));
+        assert_eq!(s.advice.len(), 2, "{:?}", s.advice);
+        assert!(lb.summaries(Some("zz"), false).is_err());
+        let _ = std::fs::remove_file(&p);
+    }
+
+    #[test]
+    fn damaged_and_foreign_files_are_refused_and_kept() {
+        let p = temp("garbage");
+        std::fs::write(&p, vec![0x5au8; 8192]).unwrap();
+        let e = Logbook::open(&p).err().unwrap();
+        assert!(matches!(e, LogbookError::Corrupt { .. }), "{e}");
+        assert!(e.to_string().contains(&p.display().to_string()));
+        assert_eq!(std::fs::read(&p).unwrap(), vec![0x5au8; 8192]);
+        let _ = std::fs::remove_file(&p);
+        let c = Connection::open(&p).unwrap();
+        c.execute_batch("CREATE TABLE t(x)").unwrap();
+        drop(c);
+        assert!(matches!(Logbook::open(&p), Err(LogbookError::Corrupt { .. })));
+        let _ = std::fs::remove_file(&p);
+        let c = Connection::open(&p).unwrap();
+        c.pragma_update(None, "user_version", 99).unwrap();
+        drop(c);
+        assert!(matches!(Logbook::open(&p), Err(LogbookError::NewerSchema { found: 99, .. })));
+        let _ = std::fs::remove_file(&p);
+    }
+}

@@ -1,0 +1,140 @@
+//! From drop files to logbook rows (amb-logbook): a record's hash, its time, and one
+//! [`DropEntry`] per backup bearing from its severity report; [`report`]: the trend
+//! report (`amb logbook report`).
+
+#[cfg(feature = "plots")]
+pub mod report;
+
+use crate::severity::{analyze_file, AnalyzeError, Report, Settings};
+use amb_logbook::{time, DropEntry};
+use sha2::{Digest, Sha256};
+use std::path::{Path, PathBuf};
+
+#[derive(Debug, thiserror::Error)]
+pub enum EntryError {
+    #[error("{path}: {source}")]
+    Read {
+        path: String,
+        source: std::io::Error,
+    },
+    #[error(transparent)]
+    Analyze(#[from] AnalyzeError),
+    #[error("{0}: the file names no rig (no `rig` in its metadata)")]
+    NoRig(String),
+}
+
+/// SHA-256 of the file's bytes, hex: the same drop is the same record wherever it is.
+pub fn record_hash(bytes: &[u8]) -> String {
+    Sha256::digest(bytes)
+        .iter()
+        .map(|b| format!("{b:02x}"))
+        .collect()
+}
+
+/// When the drop happened: the record's trigger wall time (drop records), else the
+/// file's modification time.
+fn record_time(report: &Report, path: &Path) -> String {
+    if let Some(ns) = report
+        .run
+        .get("trigger_wall_time_unix_ns")
+        .and_then(|s| s.parse::<i128>().ok())
+    {
+        return time::utc((ns / 1_000_000_000) as i64);
+    }
+    std::fs::metadata(path)
+        .and_then(|m| m.modified())
+        .ok()
+        .and_then(|t| t.duration_since(std::time::UNIX_EPOCH).ok())
+        .map_or_else(time::now_utc, |d| time::utc(d.as_secs() as i64))
+}
+
+/// One entry per bearing of the drop `report` of the file at `path` with hash `hash`.
+pub fn entries(report: &Report, path: &Path, hash: &str) -> Result<Vec<DropEntry>, EntryError> {
+    let rig = report
+        .run
+        .get("rig")
+        .filter(|r| !r.is_empty())
+        .ok_or_else(|| EntryError::NoRig(path.display().to_string()))?;
+    let when = record_time(report, path);
+    Ok(report
+        .bearings
+        .iter()
+        .map(|b| {
+            let fails = [b.peak.pass, b.position.displacement_pass];
+            let verdict = if fails.contains(&Some(false)) {
+                "fail"
+            } else if fails.iter().all(Option::is_none) {
+                "unknown"
+            } else {
+                "pass"
+            };
+            let whirl = b.motion.whirl.as_ref();
+            DropEntry {
+                rig: rig.clone(),
+                bearing: b.name.clone(),
+                record_hash: hash.to_string(),
+                record_path: path.display().to_string(),
+                record_time_utc: when.clone(),
+                speed_rpm: b.motion.sync.speed_at_drop_rpm,
+                peak_load_n: Some(b.peak.load_per_bearing_n),
+                load_ratio_c0: b.peak.load_ratio_c0,
+                utilisation: b.life.utilisation,
+                d_val: b.position.d_val,
+                v_val: b.position.v_val,
+                sync_time_s: b.motion.sync.last_sync_time_s,
+                speed_loss_rpm: b.motion.sync.speed_loss_rpm,
+                friction_coefficient: b.condition.friction_coefficient,
+                race_decay_rate_1_s: b.condition.race_decay_rate_1_s,
+                whirl_onset_s: whirl.map(|w| w.start_s),
+                whirl_frequency_hz: whirl.and_then(|w| w.frequency_hz),
+                whirl_direction: whirl.and_then(|w| w.direction).map(|d| d.as_str().to_string()),
+                verdict: verdict.to_string(),
+            }
+        })
+        .collect())
+}
+
+/// Read, hash and analyse the drop file `path` into its entries.
+pub fn entries_of_file(path: &Path, settings: &Settings) -> Result<Vec<DropEntry>, EntryError> {
+    let bytes = std::fs::read(path).map_err(|source| EntryError::Read {
+        path: path.display().to_string(),
+        source,
+    })?;
+    let hash = record_hash(&bytes);
+    let report = analyze_file(path, None, settings)?;
+    entries(&report, path, &hash)
+}
+
+/// The drop files named by `inputs`: files as given, folders (a campaign's output, a
+/// recorder's folder) walked for `*.mcap`, each folder's files in name order.
+pub fn drop_files(inputs: &[PathBuf]) -> Result<Vec<PathBuf>, EntryError> {
+    fn walk(dir: &Path, out: &mut Vec<PathBuf>) -> Result<(), EntryError> {
+        let read = |e| EntryError::Read {
+            path: dir.display().to_string(),
+            source: e,
+        };
+        let mut items: Vec<PathBuf> = std::fs::read_dir(dir)
+            .map_err(read)?
+            .map(|e| e.map(|e| e.path()))
+            .collect::<Result<_, _>>()
+            .map_err(read)?;
+        items.sort();
+        for p in items {
+            if p.is_dir() {
+                walk(&p, out)?;
+            } else if p.extension().is_some_and(|e| e == "mcap") {
+                out.push(p);
+            }
+        }
+        Ok(())
+    }
+    let mut out = Vec::new();
+    for p in inputs {
+        if p.is_dir() {
+            walk(p, &mut out)?;
+        } else {
+            out.push(p.clone());
+        }
+    }
+    Ok(out)
+}
