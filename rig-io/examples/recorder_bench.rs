@@ -68,6 +68,7 @@ fn main() {
         delevitation_m: 1.0,
         stopped_below_rad_s: 1.0,
         trigger_at_start: false,
+        notify: None,
     };
     let info = RecordInfo {
         rig: "bench".into(),

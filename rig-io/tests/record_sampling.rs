@@ -29,6 +29,7 @@ fn config(dir: &std::path::Path, rate: f64) -> (RecorderConfig, RecordInfo) {
             delevitation_m: 1.0,
             stopped_below_rad_s: 1.0,
             trigger_at_start: true,
+            notify: None,
         },
         RecordInfo {
             rig: "tone".into(),

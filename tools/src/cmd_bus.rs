@@ -175,6 +175,10 @@ pub struct ControllerArgs {
     /// Never with real hardware: the loop must not wait.
     #[arg(long)]
     pub record_lossless: bool,
+    /// Add each record to this bearing logbook as soon as it is complete (amb logbook;
+    /// the bearing sets must be installed). Needs --record.
+    #[arg(long, value_name = "FILE", requires = "record")]
+    pub logbook: Option<PathBuf>,
 }
 
 #[derive(Args, Debug)]
@@ -590,6 +594,7 @@ pub fn cmd_controller(a: &ControllerArgs) -> Result<(), CommandError> {
         Some(p) => Some(scenario_or_default(Some(p), &rig)?),
         None => None,
     };
+    let mut follower = None;
     let opts = ControllerOptions {
         shape: shape(&a.bus, &profile),
         operator_node: a.operator_node,
@@ -597,7 +602,16 @@ pub fn cmd_controller(a: &ControllerArgs) -> Result<(), CommandError> {
         rig_silent_s: a.rig_silent,
         wait_rig_s: a.wait_rig,
         record: match &a.record {
-            Some(dir) => Some(recorder_setup(a, dir, &rig, &ctrl)?),
+            Some(dir) => {
+                let (mut cfg, info) = recorder_setup(a, dir, &rig, &ctrl)?;
+                if let Some(db) = &a.logbook {
+                    let (tx, f) = crate::logbook::Follower::start(db, "amb controller")
+                        .map_err(|e| format!("--logbook: {e}"))?;
+                    cfg.notify = Some(tx);
+                    follower = Some(f);
+                }
+                Some((cfg, info))
+            }
             None => None,
         },
         lossless_record: a.record_lossless,
@@ -608,7 +622,13 @@ pub fn cmd_controller(a: &ControllerArgs) -> Result<(), CommandError> {
     };
     let bus = open(&a.bus, CONTROLLER_NODE)?;
     let node = ControllerNode::new(bus, &ctrl, sc.as_ref(), opts)?;
-    let s = node.run()?;
+    let s = node.run();
+    // The recorder has closed its last record and dropped its sender: the logbook
+    // adds what it was told, also when the run failed.
+    if let Some(f) = follower {
+        f.finish();
+    }
+    let s = s?;
     if a.json {
         print_json(&s)?;
     } else {

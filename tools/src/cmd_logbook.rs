@@ -143,7 +143,7 @@ fn print_summary(s: &SetSummary) {
             .map_or(String::new(), |r| format!(", replaced {r}"))
     );
     println!(
-        "  {} drops; cumulative utilisation {:.4} of {} (Miner sum of the per-drop L10 use{})",
+        "  {} drops; cumulative utilisation {:.4e} of {} (Miner sum of the per-drop L10 use{})",
         s.drops,
         s.utilisation_sum,
         set.utilisation_limit,

@@ -32,6 +32,10 @@ pub struct RecorderConfig {
     /// Start a record with the first sample (cause `start`): a run that begins with
     /// the rotor already released, as the drop simulations of 000_… section 7 do.
     pub trigger_at_start: bool,
+    /// Told (drop number, file) of each record once it is complete and closed, from
+    /// the writer thread: how a tool downstream (the bearing logbook) takes each drop
+    /// as it lands. A receiver that went away is ignored.
+    pub notify: Option<std::sync::mpsc::Sender<(u64, PathBuf)>>,
 }
 
 /// Shared counters (atomics: the loop may read them every cycle).
@@ -256,6 +260,7 @@ fn after_step(
     sink: &McapRecorder,
     store: &Store,
     status: &RecorderStatus,
+    notify: Option<&std::sync::mpsc::Sender<(u64, PathBuf)>>,
     removed: &mut Vec<u64>,
     errors: &mut Vec<String>,
 ) {
@@ -264,6 +269,9 @@ fn after_step(
     }
     if sink.finished.len() > done_before {
         status.records.fetch_add(1, Ordering::Relaxed);
+        if let (Some(tx), Some((n, path, _, _))) = (notify, sink.finished.last()) {
+            let _ = tx.send((*n, path.clone()));
+        }
         match store.enforce_retention() {
             Ok(g) => removed.extend(g),
             Err(e) => note_error(status, e, errors),
@@ -324,6 +332,7 @@ fn writer(
             &sink,
             &store,
             &status,
+            cfg.notify.as_ref(),
             &mut removed,
             &mut errors,
         );
@@ -336,6 +345,7 @@ fn writer(
         &sink,
         &store,
         &status,
+        cfg.notify.as_ref(),
         &mut removed,
         &mut errors,
     );

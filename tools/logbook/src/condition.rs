@@ -29,16 +29,20 @@ pub const MAD_FACTOR: f64 = 0.6745;
 pub const MEAN_AD_FACTOR: f64 = 1.253314;
 
 /// An indicator of bearing condition the logbook compares.
+/// Serialised as [`Indicator::name`], the drop row's column.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
-#[serde(rename_all = "snake_case")]
 pub enum Indicator {
     /// Time until the last race or roller runs with the rotor surface, s.
+    #[serde(rename = "sync_time_s")]
     SyncTime,
     /// Friction coefficient identified in the slip phase.
+    #[serde(rename = "friction_coefficient")]
     Friction,
     /// Decay rate of the race speed after synchronisation, 1/s.
+    #[serde(rename = "race_decay_rate_1_s")]
     RaceDecay,
     /// Start of the longest whirl phase after the drop, s.
+    #[serde(rename = "whirl_onset_s")]
     WhirlOnset,
 }
 
@@ -196,5 +200,12 @@ mod tests {
         let last = c[6].as_ref().unwrap();
         assert_eq!(last.peers, 5);
         assert!(last.flagged, "{last:?}");
+    }
+
+    #[test]
+    fn indicators_serialise_as_their_column_names() {
+        for i in Indicator::ALL {
+            assert_eq!(serde_json::to_value(i).unwrap(), i.name());
+        }
     }
 }

@@ -296,6 +296,7 @@ pub fn recorder_config(
             delevitation_m,
             stopped_below_rad_s: 10.0 * RPM,
             trigger_at_start: s.from_start,
+            notify: None,
         },
         RecordInfo {
             rig: rig.rig.name.clone(),

@@ -105,8 +105,10 @@ pub fn entries_of_file(path: &Path, settings: &Settings) -> Result<Vec<DropEntry
     entries(&report, path, &hash)
 }
 
-/// The drop files named by `inputs`: files as given, folders (a campaign's output, a
-/// recorder's folder) walked for `*.mcap`, each folder's files in name order.
+/// The drop files named by `inputs`: files as given; a campaign's output folder (it
+/// holds `campaign.json`) gives its runs' records, `runs/<id>/record/drop-*.mcap`;
+/// any other folder (a recorder's) is walked for `*.mcap`. Hidden files (a writer's
+/// `.NAME.partial-PID`) are skipped; each folder's files come in name order.
 pub fn drop_files(inputs: &[PathBuf]) -> Result<Vec<PathBuf>, EntryError> {
     fn walk(dir: &Path, out: &mut Vec<PathBuf>) -> Result<(), EntryError> {
         let read = |e| EntryError::Read {
@@ -120,6 +122,12 @@ pub fn drop_files(inputs: &[PathBuf]) -> Result<Vec<PathBuf>, EntryError> {
             .map_err(read)?;
         items.sort();
         for p in items {
+            let hidden = p
+                .file_name()
+                .is_some_and(|n| n.to_string_lossy().starts_with('.'));
+            if hidden {
+                continue;
+            }
             if p.is_dir() {
                 walk(&p, out)?;
             } else if p.extension().is_some_and(|e| e == "mcap") {
@@ -130,11 +138,91 @@ pub fn drop_files(inputs: &[PathBuf]) -> Result<Vec<PathBuf>, EntryError> {
     }
     let mut out = Vec::new();
     for p in inputs {
-        if p.is_dir() {
+        if p.join("campaign.json").is_file() {
+            let mut all = Vec::new();
+            walk(&p.join("runs"), &mut all)?;
+            out.extend(all.into_iter().filter(|f| {
+                let in_record = f
+                    .parent()
+                    .and_then(Path::file_name)
+                    .is_some_and(|n| n == "record");
+                let drop = f
+                    .file_name()
+                    .is_some_and(|n| n.to_string_lossy().starts_with("drop-"));
+                in_record && drop
+            }));
+        } else if p.is_dir() {
             walk(p, &mut out)?;
         } else {
             out.push(p.clone());
         }
     }
     Ok(out)
+}
+
+/// The logbook side of `amb controller --record DIR --logbook FILE`: a thread that
+/// adds each record the recorder reports complete (`RecorderConfig::notify`), off the
+/// control loop and the recorder's writer.
+pub struct Follower {
+    thread: std::thread::JoinHandle<Vec<String>>,
+}
+
+impl Follower {
+    /// Open the logbook now (a damaged or foreign file refuses the start) and follow
+    /// the records sent to the returned sender. Each added or refused record is told on
+    /// stderr, prefixed with `who`.
+    pub fn start(
+        db: &Path,
+        who: &'static str,
+    ) -> Result<(std::sync::mpsc::Sender<(u64, PathBuf)>, Follower), amb_logbook::LogbookError>
+    {
+        let mut lb = amb_logbook::Logbook::open(db)?;
+        let (tx, rx) = std::sync::mpsc::channel::<(u64, PathBuf)>();
+        let db = db.to_path_buf();
+        let thread = std::thread::Builder::new()
+            .name("amb-logbook".into())
+            .spawn(move || {
+                let mut lines = Vec::new();
+                let settings = Settings::default();
+                for (n, path) in rx {
+                    let r = entries_of_file(&path, &settings)
+                        .map_err(|e| e.to_string())
+                        .and_then(|e| lb.add_record(&e).map_err(|e| e.to_string()));
+                    let line = match r {
+                        Ok(a) => format!(
+                            "{who}: logbook {}: drop {n} ({}): {} bearing rows added{}",
+                            db.display(),
+                            path.display(),
+                            a.rows,
+                            if a.duplicates > 0 {
+                                format!(", {} already there", a.duplicates)
+                            } else {
+                                String::new()
+                            }
+                        ),
+                        Err(e) => format!(
+                            "{who}: logbook {}: drop {n} ({}) not added: {e}",
+                            db.display(),
+                            path.display()
+                        ),
+                    };
+                    eprintln!("{line}");
+                    lines.push(line);
+                }
+                lines
+            })
+            .map_err(|e| amb_logbook::LogbookError::Open {
+                path: PathBuf::from("amb-logbook thread"),
+                detail: e.to_string(),
+            })?;
+        Ok((tx, Follower { thread }))
+    }
+
+    /// Wait until every record sent before the senders were dropped is added; the
+    /// lines told.
+    pub fn finish(self) -> Vec<String> {
+        self.thread
+            .join()
+            .unwrap_or_else(|_| vec!["the logbook thread panicked".into()])
+    }
 }
