@@ -3,7 +3,9 @@
 
 use crate::logbook::{drop_files, entries_of_file, EntryError};
 use crate::severity::Settings;
-use amb_logbook::entry::{DEFAULT_DYNAMIC_FACTOR, DEFAULT_MAX_OVERLOADS, DEFAULT_UTILISATION_LIMIT};
+use amb_logbook::entry::{
+    DEFAULT_DYNAMIC_FACTOR, DEFAULT_MAX_OVERLOADS, DEFAULT_UTILISATION_LIMIT,
+};
 use amb_logbook::{time, Logbook, LogbookError, NewSet, SetSummary};
 use std::path::{Path, PathBuf};
 
@@ -268,7 +270,10 @@ pub fn cmd_logbook(a: &LogbookArgs) -> Result<(), LogbookCmdError> {
                     match &o.error {
                         Some(e) => eprintln!("amb: {}: not added: {e}", o.file),
                         None if o.rows == 0 => {
-                            println!("{}: already in the logbook ({} bearings)", o.file, o.duplicates)
+                            println!(
+                                "{}: already in the logbook ({} bearings)",
+                                o.file, o.duplicates
+                            )
                         }
                         None => println!("{}: {} bearing rows added", o.file, o.rows),
                     }

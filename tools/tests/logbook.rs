@@ -65,7 +65,14 @@ fn drop_run(dir: &Path, rig: &Path, vx: f64, out: &str) {
     }
     ok(
         amb(dir)
-            .args(["sim", rig.to_str().unwrap(), "--speed", "6000", "--duration", "0.5"])
+            .args([
+                "sim",
+                rig.to_str().unwrap(),
+                "--speed",
+                "6000",
+                "--duration",
+                "0.5",
+            ])
             .arg(format!("--from=0,0,{vx},0"))
             .args(["--out", out])
             .output()
@@ -89,7 +96,10 @@ fn install(dir: &Path) {
 
 fn show(dir: &Path) -> Vec<Value> {
     let o = ok(
-        amb(dir).args(["logbook", "show", "--json"]).output().unwrap(),
+        amb(dir)
+            .args(["logbook", "show", "--json"])
+            .output()
+            .unwrap(),
         "show",
     );
     serde_json::from_slice::<Value>(&o.stdout)
@@ -118,10 +128,18 @@ fn a_wear_sweep_is_flagged_at_the_run_where_the_friction_rises() {
     let mus = [0.10, 0.10, 0.10, 0.10, 0.10, 0.10, 0.12, 0.14];
     for (k, mu) in mus.iter().enumerate() {
         let rig = rig_with_friction(&dir, *mu);
-        drop_run(&dir, &rig, 0.002 * (k + 1) as f64, &format!("runs/drop-{:02}.mcap", k + 1));
+        drop_run(
+            &dir,
+            &rig,
+            0.002 * (k + 1) as f64,
+            &format!("runs/drop-{:02}.mcap", k + 1),
+        );
     }
     install(&dir);
-    ok(amb(&dir).args(["logbook", "add", "runs"]).output().unwrap(), "add");
+    ok(
+        amb(&dir).args(["logbook", "add", "runs"]).output().unwrap(),
+        "add",
+    );
     let sets = show(&dir);
     assert_eq!(sets.len(), 2);
     for s in &sets {
@@ -132,13 +150,26 @@ fn a_wear_sweep_is_flagged_at_the_run_where_the_friction_rises() {
             let f = flags_of(s, ind);
             assert_eq!(f.first(), Some(&7), "{name} {ind}: flagged at {f:?}");
         }
-        let first = s["flags"].as_array().unwrap().iter().map(|f| f["drop_number"].as_u64().unwrap()).min();
-        assert_eq!(first, Some(7), "{name}: nothing before run 7: {}", s["flags"]);
+        let first = s["flags"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|f| f["drop_number"].as_u64().unwrap())
+            .min();
+        assert_eq!(
+            first,
+            Some(7),
+            "{name}: nothing before run 7: {}",
+            s["flags"]
+        );
     }
     // The friction identified is the contact law's coefficient (the slip phase's
     // tangential force over its normal force), drop by drop.
     let o = ok(
-        amb(&dir).args(["analyze", "runs/drop-07.mcap", "--json"]).output().unwrap(),
+        amb(&dir)
+            .args(["analyze", "runs/drop-07.mcap", "--json"])
+            .output()
+            .unwrap(),
         "analyze",
     );
     let r: Value = serde_json::from_slice(&o.stdout).unwrap();
@@ -159,7 +190,13 @@ fn a_record_counts_once_and_the_sum_is_the_analyses_sum() {
         drop_run(&dir, &rig, 0.003 * k as f64, &format!("d{k}.mcap"));
     }
     install(&dir);
-    ok(amb(&dir).args(["logbook", "add", "d0.mcap", "d1.mcap", "d2.mcap"]).output().unwrap(), "add");
+    ok(
+        amb(&dir)
+            .args(["logbook", "add", "d0.mcap", "d1.mcap", "d2.mcap"])
+            .output()
+            .unwrap(),
+        "add",
+    );
     std::fs::copy(dir.join("d1.mcap"), dir.join("copy-of-d1.mcap")).unwrap();
     let o = ok(
         amb(&dir)
@@ -170,19 +207,27 @@ fn a_record_counts_once_and_the_sum_is_the_analyses_sum() {
     );
     let again: Value = serde_json::from_slice(&o.stdout).unwrap();
     for f in again.as_array().unwrap() {
-        assert_eq!((f["rows"].as_u64(), f["duplicates"].as_u64()), (Some(0), Some(2)), "{f}");
+        assert_eq!(
+            (f["rows"].as_u64(), f["duplicates"].as_u64()),
+            (Some(0), Some(2)),
+            "{f}"
+        );
     }
     let sets = show(&dir);
     let mut expect = std::collections::BTreeMap::<String, f64>::new();
     for k in 0..3 {
         let o = ok(
-            amb(&dir).args(["analyze", &format!("d{k}.mcap"), "--json"]).output().unwrap(),
+            amb(&dir)
+                .args(["analyze", &format!("d{k}.mcap"), "--json"])
+                .output()
+                .unwrap(),
             "analyze",
         );
         let r: Value = serde_json::from_slice(&o.stdout).unwrap();
         for b in r["bearings"].as_array().unwrap() {
-            *expect.entry(b["name"].as_str().unwrap().into()).or_default() +=
-                b["life"]["utilisation"].as_f64().unwrap();
+            *expect
+                .entry(b["name"].as_str().unwrap().into())
+                .or_default() += b["life"]["utilisation"].as_f64().unwrap();
         }
     }
     for s in &sets {
@@ -191,7 +236,10 @@ fn a_record_counts_once_and_the_sum_is_the_analyses_sum() {
         let got = s["utilisation_sum"].as_f64().unwrap();
         let want = expect[name];
         assert!(want > 0.0);
-        assert!((got - want).abs() <= 1e-12 * want, "{name}: {got} vs {want}");
+        assert!(
+            (got - want).abs() <= 1e-12 * want,
+            "{name}: {got} vs {want}"
+        );
     }
     let _ = std::fs::remove_dir_all(&dir);
 }
@@ -204,11 +252,17 @@ fn a_damaged_logbook_is_refused_and_kept() {
     let db = dir.join("amb-logbook.sqlite");
     let junk: Vec<u8> = (0..16384u32).map(|i| (i * 7 % 251) as u8).collect();
     std::fs::write(&db, &junk).unwrap();
-    for args in [vec!["logbook", "show"], vec!["logbook", "add", "nothing.mcap"]] {
+    for args in [
+        vec!["logbook", "show"],
+        vec!["logbook", "add", "nothing.mcap"],
+    ] {
         let o = amb(&dir).args(&args).output().unwrap();
         assert_eq!(o.status.code(), Some(2), "{args:?}");
         let e = String::from_utf8_lossy(&o.stderr);
-        assert!(e.contains("amb-logbook.sqlite") && e.contains("not a readable logbook"), "{e}");
+        assert!(
+            e.contains("amb-logbook.sqlite") && e.contains("not a readable logbook"),
+            "{e}"
+        );
     }
     assert_eq!(std::fs::read(&db).unwrap(), junk);
     // A drop of a bearing position with no set is refused naming the fix, and
@@ -218,23 +272,93 @@ fn a_damaged_logbook_is_refused_and_kept() {
     drop_run(&dir, &rig, 0.0, "d.mcap");
     ok(
         amb(&dir)
-            .args(["logbook", "--db", "two.sqlite", "install", "--rig", "expander"])
+            .args([
+                "logbook",
+                "--db",
+                "two.sqlite",
+                "install",
+                "--rig",
+                "expander",
+            ])
             .args(["--bearing", "expander-end", "--serial", "E-9"])
             .output()
             .unwrap(),
         "install",
     );
-    let o = amb(&dir).args(["logbook", "--db", "two.sqlite", "add", "d.mcap"]).output().unwrap();
+    let o = amb(&dir)
+        .args(["logbook", "--db", "two.sqlite", "add", "d.mcap"])
+        .output()
+        .unwrap();
     assert_eq!(o.status.code(), Some(2));
     let e = String::from_utf8_lossy(&o.stderr);
-    assert!(e.contains("generator-end") && e.contains("amb logbook install"), "{e}");
+    assert!(
+        e.contains("generator-end") && e.contains("amb logbook install"),
+        "{e}"
+    );
     let o = ok(
-        amb(&dir).args(["logbook", "--db", "two.sqlite", "show", "--json"]).output().unwrap(),
+        amb(&dir)
+            .args(["logbook", "--db", "two.sqlite", "show", "--json"])
+            .output()
+            .unwrap(),
         "show",
     );
     let v: Value = serde_json::from_slice(&o.stdout).unwrap();
     assert_eq!(v[0]["drops"], 0, "{v}");
     assert!(db2.exists());
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// Hostile install values are refused with what is wrong, exit 2, and nothing is
+/// written: the logbook stays without a set.
+#[test]
+fn bad_install_values_are_refused() {
+    let dir = tmp("install");
+    let base = [
+        "logbook",
+        "install",
+        "--rig",
+        "expander",
+        "--bearing",
+        "expander-end",
+    ];
+    for (extra, says) in [
+        (
+            vec!["--serial", "S", "--utilisation-limit", "nan"],
+            "utilisation limit",
+        ),
+        (
+            vec!["--serial", "S", "--dynamic-factor=-1"],
+            "dynamic factor",
+        ),
+        (
+            vec!["--serial", "S", "--date", "2026-13-40"],
+            "install date",
+        ),
+        (
+            vec!["--serial", "S", "--max-overloads", "0"],
+            "max overloads",
+        ),
+        (vec!["--serial", " "], "serial"),
+    ] {
+        let o = amb(&dir).args(base).args(&extra).output().unwrap();
+        assert_eq!(o.status.code(), Some(2), "{extra:?}");
+        let e = String::from_utf8_lossy(&o.stderr);
+        assert!(
+            e.contains(says) && !e.contains("panicked"),
+            "{extra:?}: {e}"
+        );
+    }
+    let o = ok(
+        amb(&dir)
+            .args(["logbook", "show", "--json"])
+            .output()
+            .unwrap(),
+        "show",
+    );
+    assert_eq!(
+        serde_json::from_slice::<Value>(&o.stdout).unwrap(),
+        serde_json::json!([])
+    );
     let _ = std::fs::remove_dir_all(&dir);
 }
 
@@ -247,13 +371,25 @@ fn the_report_embeds_a_trend_plot_per_set() {
         drop_run(&dir, &rig, 0.002 * k as f64, &format!("d{k}.mcap"));
     }
     install(&dir);
-    ok(amb(&dir).args(["logbook", "add", "."]).output().unwrap(), "add");
-    ok(amb(&dir).args(["logbook", "report", "--out", "lb.html"]).output().unwrap(), "report");
+    ok(
+        amb(&dir).args(["logbook", "add", "."]).output().unwrap(),
+        "add",
+    );
+    ok(
+        amb(&dir)
+            .args(["logbook", "report", "--out", "lb.html"])
+            .output()
+            .unwrap(),
+        "report",
+    );
     let h = std::fs::read_to_string(dir.join("lb.html")).unwrap();
     assert_eq!(h.matches("src=\"data:image/png;base64,").count(), 2);
     assert!(h.contains("E-001") && h.contains("G-001"));
     // An existing report is kept without --overwrite.
-    let o = amb(&dir).args(["logbook", "report", "--out", "lb.html"]).output().unwrap();
+    let o = amb(&dir)
+        .args(["logbook", "report", "--out", "lb.html"])
+        .output()
+        .unwrap();
     assert_eq!(o.status.code(), Some(2));
     let _ = std::fs::remove_dir_all(&dir);
 }
@@ -270,10 +406,29 @@ fn the_controller_adds_its_drops_by_itself() {
     let rig = root().join("configs/rigs/expander.toml");
     let sc = root().join("tests/fixtures/expander-bus-short.toml");
     let c = amb(&dir)
-        .args(["controller", rig.to_str().unwrap(), "--bus", &bus, "--scenario"])
+        .args([
+            "controller",
+            rig.to_str().unwrap(),
+            "--bus",
+            &bus,
+            "--scenario",
+        ])
         .arg(&sc)
-        .args(["--record", "rec", "--record-rate", "2000", "--pretrigger", "0.1"])
-        .args(["--record-length", "0.25", "--logbook", "amb-logbook.sqlite", "--json"])
+        .args([
+            "--record",
+            "rec",
+            "--record-rate",
+            "2000",
+            "--pretrigger",
+            "0.1",
+        ])
+        .args([
+            "--record-length",
+            "0.25",
+            "--logbook",
+            "amb-logbook.sqlite",
+            "--json",
+        ])
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
         .spawn()
@@ -288,14 +443,20 @@ fn the_controller_adds_its_drops_by_itself() {
     );
     let o = ok(c.wait_with_output().unwrap(), "controller");
     let e = String::from_utf8_lossy(&o.stderr);
-    assert!(e.contains("drop 1") && e.contains("2 bearing rows added"), "{e}");
+    assert!(
+        e.contains("drop 1") && e.contains("2 bearing rows added"),
+        "{e}"
+    );
     let sets = show(&dir);
     for s in &sets {
         assert_eq!(s["drops"], 1, "{s}");
     }
     // Adding the record by hand now finds it there.
     let o = ok(
-        amb(&dir).args(["logbook", "add", "rec", "--json"]).output().unwrap(),
+        amb(&dir)
+            .args(["logbook", "add", "rec", "--json"])
+            .output()
+            .unwrap(),
         "add",
     );
     let v: Value = serde_json::from_slice(&o.stdout).unwrap();

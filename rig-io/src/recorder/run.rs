@@ -253,7 +253,8 @@ fn note_error(status: &RecorderStatus, e: String, errors: &mut Vec<String>) {
 }
 
 /// After the window took a sample: count its error, and when a record was finished,
-/// count it and apply the retention limit.
+/// count it, tell `notify` and apply the retention limit.
+#[allow(clippy::too_many_arguments)]
 fn after_step(
     r: Result<(), String>,
     done_before: usize,

@@ -118,7 +118,11 @@ pub fn modified_z(x: f64, peers: &[f64], resolution: f64) -> Option<(f64, f64, f
     } else {
         (MEAN_AD_FACTOR * mean_ad, "mean_ad")
     };
-    let (s, from) = if s < resolution { (resolution, "resolution") } else { (s, from) };
+    let (s, from) = if s < resolution {
+        (resolution, "resolution")
+    } else {
+        (s, from)
+    };
     Some(((x - m) / s, m, s, from))
 }
 
@@ -189,11 +193,20 @@ mod tests {
     #[test]
     fn peers_are_earlier_drops_at_a_similar_speed() {
         let mut d: Vec<Point> = (0..5)
-            .map(|k| Point { speed_rpm: 6000.0, value: Some(0.10 + 0.001 * f64::from(k)) })
+            .map(|k| Point {
+                speed_rpm: 6000.0,
+                value: Some(0.10 + 0.001 * f64::from(k)),
+            })
             .collect();
         // A drop at half the speed with a very different value is not a peer.
-        d.push(Point { speed_rpm: 3000.0, value: Some(0.5) });
-        d.push(Point { speed_rpm: 6100.0, value: Some(0.2) });
+        d.push(Point {
+            speed_rpm: 3000.0,
+            value: Some(0.5),
+        });
+        d.push(Point {
+            speed_rpm: 6100.0,
+            value: Some(0.2),
+        });
         let c = changes(Indicator::SyncTime, &d);
         assert!(c[..4].iter().all(Option::is_none));
         assert!(c[5].is_none(), "no peers at 3000 rpm");

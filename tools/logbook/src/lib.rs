@@ -163,7 +163,11 @@ impl Logbook {
             what: what.into(),
             detail,
         };
-        for (what, v) in [("rig", &s.rig), ("bearing", &s.bearing), ("serial", &s.serial)] {
+        for (what, v) in [
+            ("rig", &s.rig),
+            ("bearing", &s.bearing),
+            ("serial", &s.serial),
+        ] {
             if v.trim().is_empty() {
                 return Err(bad(what, "must not be empty".into()));
             }
@@ -171,19 +175,31 @@ impl Logbook {
         if !time::is_utc_stamp(&s.installed_utc) {
             return Err(bad(
                 "install date",
-                format!("`{}` is not YYYY-MM-DD or YYYY-MM-DDTHH:MM:SSZ", s.installed_utc),
+                format!(
+                    "`{}` is not YYYY-MM-DD or YYYY-MM-DDTHH:MM:SSZ",
+                    s.installed_utc
+                ),
             ));
         }
         finite("utilisation limit", s.utilisation_limit)?;
         finite("dynamic factor", s.dynamic_factor)?;
         if s.utilisation_limit <= 0.0 {
-            return Err(bad("utilisation limit", format!("{} must be > 0", s.utilisation_limit)));
+            return Err(bad(
+                "utilisation limit",
+                format!("{} must be > 0", s.utilisation_limit),
+            ));
         }
         if s.dynamic_factor <= 0.0 {
-            return Err(bad("dynamic factor", format!("{} must be > 0", s.dynamic_factor)));
+            return Err(bad(
+                "dynamic factor",
+                format!("{} must be > 0", s.dynamic_factor),
+            ));
         }
         if s.max_overloads < 1 {
-            return Err(bad("max overloads", format!("{} must be at least 1", s.max_overloads)));
+            return Err(bad(
+                "max overloads",
+                format!("{} must be at least 1", s.max_overloads),
+            ));
         }
         if s.max_drops.is_some_and(|m| m < 1) {
             return Err(bad("max drops", "must be at least 1".into()));
@@ -199,7 +215,10 @@ impl Logbook {
         if serial_taken.is_some() {
             return Err(bad(
                 "serial",
-                format!("`{}` is already in this logbook for rig `{}`", s.serial, s.rig),
+                format!(
+                    "`{}` is already in this logbook for rig `{}`",
+                    s.serial, s.rig
+                ),
             ));
         }
         tx.execute(
@@ -235,7 +254,11 @@ impl Logbook {
     /// duplicate and not added again. Every entry's position needs an installed set.
     pub fn add_record(&mut self, entries: &[DropEntry]) -> Result<Added, LogbookError> {
         for e in entries {
-            for (what, v) in [("speed", e.speed_rpm), ("D_val", e.d_val), ("V_val", e.v_val)] {
+            for (what, v) in [
+                ("speed", e.speed_rpm),
+                ("D_val", e.d_val),
+                ("V_val", e.v_val),
+            ] {
                 finite(&format!("{what} of {} in {}", e.bearing, e.record_path), v)?;
             }
             if !matches!(e.verdict.as_str(), "pass" | "fail" | "unknown") {
@@ -327,7 +350,9 @@ impl Logbook {
         let mut st = self.conn.prepare(&format!(
             "SELECT {ROW_COLUMNS} FROM drop_row WHERE set_id = ?1 ORDER BY id"
         ))?;
-        let mut v = st.query_map([set_id], row_from)?.collect::<Result<Vec<_>, _>>()?;
+        let mut v = st
+            .query_map([set_id], row_from)?
+            .collect::<Result<Vec<_>, _>>()?;
         for (i, r) in v.iter_mut().enumerate() {
             r.drop_number = i + 1;
         }
@@ -425,18 +450,27 @@ mod tests {
         assert_eq!(lb.add_record(&[entry("a", "h1", 0.01)]).unwrap().rows, 1);
         let again = lb.add_record(&[entry("a", "h1", 0.01)]).unwrap();
         assert_eq!((again.rows, again.duplicates), (0, 1));
-        for sql in ["UPDATE drop_row SET utilisation = 0", "DELETE FROM drop_row"] {
+        for sql in [
+            "UPDATE drop_row SET utilisation = 0",
+            "DELETE FROM drop_row",
+        ] {
             let e = lb.conn.execute(sql, []).unwrap_err().to_string();
             assert!(e.contains("append-only"), "{e}");
         }
         // A new set in the position: the old one is replaced; the same record is still
         // a duplicate there.
         lb.install(&new_set("a", "S2")).unwrap();
-        assert_eq!(lb.add_record(&[entry("a", "h1", 0.01)]).unwrap().duplicates, 1);
+        assert_eq!(
+            lb.add_record(&[entry("a", "h1", 0.01)]).unwrap().duplicates,
+            1
+        );
         let sets = lb.sets().unwrap();
         assert_eq!(sets.len(), 2);
         assert_eq!(sets[0].replaced_utc.as_deref(), Some("2026-12-01"));
-        assert!(lb.install(&new_set("b", "S2")).is_err(), "a serial is one set");
+        assert!(
+            lb.install(&new_set("b", "S2")).is_err(),
+            "a serial is one set"
+        );
         let _ = std::fs::remove_file(&p);
     }
 
@@ -489,12 +523,18 @@ mod tests {
         let c = Connection::open(&p).unwrap();
         c.execute_batch("CREATE TABLE t(x)").unwrap();
         drop(c);
-        assert!(matches!(Logbook::open(&p), Err(LogbookError::Corrupt { .. })));
+        assert!(matches!(
+            Logbook::open(&p),
+            Err(LogbookError::Corrupt { .. })
+        ));
         let _ = std::fs::remove_file(&p);
         let c = Connection::open(&p).unwrap();
         c.pragma_update(None, "user_version", 99).unwrap();
         drop(c);
-        assert!(matches!(Logbook::open(&p), Err(LogbookError::NewerSchema { found: 99, .. })));
+        assert!(matches!(
+            Logbook::open(&p),
+            Err(LogbookError::NewerSchema { found: 99, .. })
+        ));
         let _ = std::fs::remove_file(&p);
     }
 }

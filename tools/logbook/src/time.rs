@@ -37,8 +37,17 @@ pub fn now_utc() -> String {
 /// logbook stores; they sort as text in time order).
 pub fn is_utc_stamp(s: &str) -> bool {
     let b = s.as_bytes();
-    let digits = |r: std::ops::Range<usize>| r.clone().all(|i| b.get(i).is_some_and(u8::is_ascii_digit));
-    let date = b.len() >= 10 && digits(0..4) && b[4] == b'-' && digits(5..7) && b[7] == b'-' && digits(8..10);
+    let digits =
+        |r: std::ops::Range<usize>| r.clone().all(|i| b.get(i).is_some_and(u8::is_ascii_digit));
+    let date = b.len() >= 10
+        && digits(0..4)
+        && b[4] == b'-'
+        && digits(5..7)
+        && b[7] == b'-'
+        && digits(8..10);
+    let num = |r: std::ops::Range<usize>| s[r].parse::<u32>().unwrap_or(u32::MAX);
+    let in_range = |r: std::ops::Range<usize>, lo: u32, hi: u32| (lo..=hi).contains(&num(r));
+    let date = date && in_range(5..7, 1, 12) && in_range(8..10, 1, 31);
     match b.len() {
         10 => date,
         20 => {
@@ -49,6 +58,9 @@ pub fn is_utc_stamp(s: &str) -> bool {
                 && b[16] == b':'
                 && digits(17..19)
                 && b[19] == b'Z'
+                && in_range(11..13, 0, 23)
+                && in_range(14..16, 0, 59)
+                && in_range(17..19, 0, 60)
         }
         _ => false,
     }
@@ -66,5 +78,7 @@ mod tests {
         assert_eq!(utc(1_798_156_800), "2026-12-25T00:00:00Z");
         assert!(is_utc_stamp("2026-12-25") && is_utc_stamp(&utc(1_798_156_800)));
         assert!(!is_utc_stamp("25.12.2026") && !is_utc_stamp("2026-12-25 10:00"));
+        assert!(!is_utc_stamp("2026-13-01") && !is_utc_stamp("2026-12-00"));
+        assert!(!is_utc_stamp("2026-12-25T24:00:00Z") && !is_utc_stamp("2026-12-25T10:61:00Z"));
     }
 }

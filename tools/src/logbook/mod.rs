@@ -87,7 +87,9 @@ pub fn entries(report: &Report, path: &Path, hash: &str) -> Result<Vec<DropEntry
                 race_decay_rate_1_s: b.condition.race_decay_rate_1_s,
                 whirl_onset_s: whirl.map(|w| w.start_s),
                 whirl_frequency_hz: whirl.and_then(|w| w.frequency_hz),
-                whirl_direction: whirl.and_then(|w| w.direction).map(|d| d.as_str().to_string()),
+                whirl_direction: whirl
+                    .and_then(|w| w.direction)
+                    .map(|d| d.as_str().to_string()),
                 verdict: verdict.to_string(),
             }
         })

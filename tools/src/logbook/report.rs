@@ -6,8 +6,8 @@
 //! of drops.
 
 use crate::plot::{x_panels, Panel, PlotError, Series};
-use amb_logbook::SetSummary;
 use amb_logbook::DropRow;
+use amb_logbook::SetSummary;
 use base64::Engine;
 use std::fmt::Write;
 use std::path::Path;
@@ -54,51 +54,100 @@ fn trend_png(s: &SetSummary, rows: &[DropRow], tmp: &Path) -> Result<Vec<u8>, Pl
             title: "peak load per bearing / C0",
             y_label: "load ratio (-)",
             series: vec![
-                Series { label: "drop", t_s: &n, v: &ratio },
-                Series { label: "dynamic limit", t_s: &n, v: &limit },
+                Series {
+                    label: "drop",
+                    t_s: &n,
+                    v: &ratio,
+                },
+                Series {
+                    label: "dynamic limit",
+                    t_s: &n,
+                    v: &limit,
+                },
             ],
         },
         Panel {
             title: "L10 use: per drop and cumulative (Miner sum)",
             y_label: "utilisation (-)",
             series: vec![
-                Series { label: "per drop", t_s: &n, v: &usage },
-                Series { label: "cumulative", t_s: &n, v: &miner },
+                Series {
+                    label: "per drop",
+                    t_s: &n,
+                    v: &usage,
+                },
+                Series {
+                    label: "cumulative",
+                    t_s: &n,
+                    v: &miner,
+                },
             ],
         },
         Panel {
             title: "synchronisation time",
             y_label: "t_sync (ms)",
-            series: vec![Series { label: "sync", t_s: &n, v: &sync }],
+            series: vec![Series {
+                label: "sync",
+                t_s: &n,
+                v: &sync,
+            }],
         },
         Panel {
             title: "whirl frequency (longest whirl phase)",
             y_label: "frequency (Hz)",
-            series: vec![Series { label: "whirl", t_s: &n, v: &whirl }],
+            series: vec![Series {
+                label: "whirl",
+                t_s: &n,
+                v: &whirl,
+            }],
         },
         Panel {
             title: "D_val",
             y_label: "D_val (-)",
-            series: vec![Series { label: "D_val", t_s: &n, v: &dval }],
+            series: vec![Series {
+                label: "D_val",
+                t_s: &n,
+                v: &dval,
+            }],
         },
         Panel {
             title: "V_val",
             y_label: "V_val (1/s)",
-            series: vec![Series { label: "V_val", t_s: &n, v: &vval }],
+            series: vec![Series {
+                label: "V_val",
+                t_s: &n,
+                v: &vval,
+            }],
         },
         Panel {
             title: "friction coefficient identified in the slip phase",
             y_label: "mu (-)",
-            series: vec![Series { label: "mu", t_s: &n, v: &mu }],
+            series: vec![Series {
+                label: "mu",
+                t_s: &n,
+                v: &mu,
+            }],
         },
         Panel {
             title: "race-speed decay rate after synchronisation",
             y_label: "decay (1/s)",
-            series: vec![Series { label: "decay", t_s: &n, v: &decay }],
+            series: vec![Series {
+                label: "decay",
+                t_s: &n,
+                v: &decay,
+            }],
         },
     ];
-    let title = format!("{} / {} / serial {}", s.set.rig, s.set.bearing, s.set.serial);
-    x_panels(tmp, &title, "drop number on this bearing set", &panels, None)?;
+    let title = format!(
+        "{} / {} / serial {}",
+        s.set.rig, s.set.bearing, s.set.serial
+    );
+    x_panels(
+        tmp,
+        &title,
+        "drop number on this bearing set",
+        &panels,
+        None,
+    )?;
     std::fs::read(tmp).map_err(|e| PlotError {
         path: tmp.to_path_buf(),
         what: e.to_string(),

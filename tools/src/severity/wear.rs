@@ -59,7 +59,8 @@ pub fn friction_coefficient(b: &BearingSeries, sync_s: Option<f64>) -> Result<f6
     } else {
         for u in &b.units {
             any_tangential |= u.tangential_force_n.iter().any(|f| *f != 0.0);
-            let (a, c) = friction_integrals(&u.t_s, &u.normal_force_n, &u.tangential_force_n, until);
+            let (a, c) =
+                friction_integrals(&u.t_s, &u.normal_force_n, &u.tangential_force_n, until);
             num += a;
             den += c;
         }
@@ -104,21 +105,19 @@ pub fn decay_rate(t: &[f64], w: &[f64], from_s: f64) -> Result<f64, String> {
 
 /// The condition indicators of `b`: `sync` is the synchronisation time of the contact
 /// that synchronised last and `last_contact` its index in `b.contacts()`.
-pub fn condition(
-    b: &BearingSeries,
-    bushing: bool,
-    sync: Option<(usize, f64)>,
-) -> ConditionReport {
-    let (friction, friction_reason) =
-        match friction_coefficient(b, sync.map(|s| s.1)) {
-            Ok(m) => (Some(m), None),
-            Err(e) => (None, Some(e)),
-        };
+pub fn condition(b: &BearingSeries, bushing: bool, sync: Option<(usize, f64)>) -> ConditionReport {
+    let (friction, friction_reason) = match friction_coefficient(b, sync.map(|s| s.1)) {
+        Ok(m) => (Some(m), None),
+        Err(e) => (None, Some(e)),
+    };
     let (decay, decay_reason) = if bushing {
         (None, Some("a bushing has no spinning part".to_string()))
     } else {
         match sync {
-            None => (None, Some("not synchronised by the end of the record".to_string())),
+            None => (
+                None,
+                Some("not synchronised by the end of the record".to_string()),
+            ),
             Some((i, ts)) => {
                 let contacts = b.contacts();
                 match contacts.get(i) {
@@ -155,7 +154,10 @@ mod tests {
     #[test]
     fn friction_integrals_give_the_coulomb_coefficient_of_the_slip_phase() {
         let t: Vec<f64> = (0..100).map(|i| i as f64 * 1e-3).collect();
-        let f: Vec<f64> = t.iter().map(|t| if *t < 0.05 { 100.0 + 1e3 * t } else { 50.0 }).collect();
+        let f: Vec<f64> = t
+            .iter()
+            .map(|t| if *t < 0.05 { 100.0 + 1e3 * t } else { 50.0 })
+            .collect();
         // μ = 0.15 while slipping, rolling resistance 0.002 after t = 0.05 s.
         let ft: Vec<f64> = t
             .iter()
