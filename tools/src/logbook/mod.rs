@@ -228,3 +228,53 @@ impl Follower {
             .unwrap_or_else(|_| vec!["the logbook thread panicked".into()])
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_campaign_folder_gives_its_runs_records_only() {
+        let d = std::env::temp_dir().join(format!("amb-lb-files-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&d);
+        let touch = |p: &str| {
+            let p = d.join(p);
+            std::fs::create_dir_all(p.parent().unwrap()).unwrap();
+            std::fs::write(p, b"x").unwrap();
+        };
+        touch("camp/campaign.json");
+        touch("camp/runs/b/record/drop-000001.mcap");
+        touch("camp/runs/a/record/drop-000002.mcap");
+        touch("camp/runs/a/record/drop-000001.mcap");
+        touch("camp/runs/a/plant.mcap");
+        touch("camp/runs/a/record/.drop-000003.mcap.partial-7");
+        touch("rec/drop-000009.mcap");
+        touch("rec/notes.txt");
+        touch("rec/.hidden.mcap");
+        let got = drop_files(&[d.join("camp"), d.join("rec"), d.join("one.mcap")]).unwrap();
+        let rel: Vec<String> = got
+            .iter()
+            .map(|p| p.strip_prefix(&d).unwrap().display().to_string())
+            .collect();
+        assert_eq!(
+            rel,
+            [
+                "camp/runs/a/record/drop-000001.mcap",
+                "camp/runs/a/record/drop-000002.mcap",
+                "camp/runs/b/record/drop-000001.mcap",
+                "rec/drop-000009.mcap",
+                "one.mcap"
+            ]
+        );
+        let _ = std::fs::remove_dir_all(&d);
+    }
+
+    #[test]
+    fn the_hash_is_sha256() {
+        // FIPS 180-2 test vector.
+        assert_eq!(
+            record_hash(b"abc"),
+            "ba7816bf8f01cfea414140de5dae2223b00361a396177a9cb410ff61f20015ad"
+        );
+    }
+}

@@ -82,8 +82,9 @@ mod tests {
         let expect = std::f64::consts::TAU * r * w / c;
         let got = v_val(&t, &x, &y, c);
         assert!((got - expect).abs() < 1e-3 * expect, "{got} vs {expect}");
-        // A straight flight at constant velocity has no velocity change.
+        // A straight flight at constant velocity has no velocity change (up to the
+        // rounding of the finite differences).
         let xs: Vec<f64> = t.iter().map(|t| 0.01 * t).collect();
-        assert!(v_val(&t, &xs, &vec![0.0; t.len()], c) < 1e-9);
+        assert!(v_val(&t, &xs, &vec![0.0; t.len()], c) < 1e-6 * expect);
     }
 }
