@@ -115,3 +115,35 @@ fn a_record_rate_that_does_not_divide_the_loop_rate_is_refused() {
     assert!(e.contains("2000"), "{e}");
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// `notify` tells each complete record; a recorder dropped without `finish` (a run
+/// that ended in an error) still closes its record and hangs up, so a listener (the
+/// bearing logbook) is never left waiting.
+#[test]
+fn a_dropped_recorder_tells_its_record_and_hangs_up() {
+    let dir = std::env::temp_dir().join(format!("amb-notify-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let (mut cfg, info) = config(&dir, RECORD_HZ);
+    let (tx, rx) = std::sync::mpsc::channel();
+    cfg.notify = Some(tx);
+    let mut r = Recorder::start(cfg, info).unwrap();
+    for k in 0..1_000u64 {
+        r.push_waiting(&RecordSample {
+            cycle: k,
+            time_s: k as f64 / LOOP_HZ,
+            valid: 0b11 | VALID_SPEED,
+            ..RecordSample::default()
+        });
+    }
+    drop(r);
+    let wait = std::time::Duration::from_secs(10);
+    let (n, path) = rx.recv_timeout(wait).expect("the record is told");
+    assert_eq!(n, 1);
+    let rep = replay::read(&std::fs::read(&path).unwrap()).unwrap();
+    assert_eq!(rep.samples.len(), 200, "0.1 s at 2 kHz, closed whole");
+    assert!(matches!(
+        rx.recv_timeout(wait),
+        Err(std::sync::mpsc::RecvTimeoutError::Disconnected)
+    ));
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -101,6 +101,8 @@ pub enum LogbookCmdError {
     Output(#[from] crate::output::OutputError),
     #[error("{0}")]
     Plot(String),
+    #[error("JSON output: {0}")]
+    Json(#[from] serde_json::Error),
     #[error("{failed} of {total} files could not be added (see above); the others were")]
     SomeFailed { failed: usize, total: usize },
 }
@@ -220,8 +222,7 @@ pub fn cmd_logbook(a: &LogbookArgs) -> Result<(), LogbookCmdError> {
             max_drops,
             note,
         } => {
-            let mut lb = Logbook::open(&a.db)?;
-            let set = lb.install(&NewSet {
+            let new = NewSet {
                 rig: rig.clone(),
                 bearing: bearing.clone(),
                 serial: serial.clone(),
@@ -231,7 +232,11 @@ pub fn cmd_logbook(a: &LogbookArgs) -> Result<(), LogbookCmdError> {
                 max_overloads: *max_overloads,
                 max_drops: *max_drops,
                 note: note.clone(),
-            })?;
+            };
+            // Refused before the logbook file is created or touched.
+            new.validate()?;
+            let mut lb = Logbook::open(&a.db)?;
+            let set = lb.install(&new)?;
             println!(
                 "{}: bearing set {} installed in {} / {} on {}",
                 a.db.display(),
@@ -281,8 +286,7 @@ pub fn cmd_logbook(a: &LogbookArgs) -> Result<(), LogbookCmdError> {
                 out.push(o);
             }
             if *json {
-                let text = serde_json::to_string_pretty(&out)
-                    .map_err(|e| LogbookCmdError::Plot(e.to_string()))?;
+                let text = serde_json::to_string_pretty(&out)?;
                 println!("{text}");
             }
             if failed > 0 {
@@ -297,8 +301,7 @@ pub fn cmd_logbook(a: &LogbookArgs) -> Result<(), LogbookCmdError> {
             let lb = open_existing(&a.db)?;
             let sums = lb.summaries(bearing.as_deref(), *all)?;
             if *json {
-                let text = serde_json::to_string_pretty(&sums)
-                    .map_err(|e| LogbookCmdError::Plot(e.to_string()))?;
+                let text = serde_json::to_string_pretty(&sums)?;
                 println!("{text}");
             } else if sums.is_empty() {
                 println!("{}: no bearing set installed yet", a.db.display());

@@ -281,6 +281,7 @@ fn a_damaged_logbook_is_refused_and_kept() {
                 "expander",
             ])
             .args(["--bearing", "expander-end", "--serial", "E-9"])
+            .args(["--date", "2026-01-01"])
             .output()
             .unwrap(),
         "install",
@@ -309,7 +310,7 @@ fn a_damaged_logbook_is_refused_and_kept() {
 }
 
 /// Hostile install values are refused with what is wrong, exit 2, and nothing is
-/// written: the logbook stays without a set.
+/// written: no logbook file is created.
 #[test]
 fn bad_install_values_are_refused() {
     let dir = tmp("install");
@@ -348,17 +349,8 @@ fn bad_install_values_are_refused() {
             "{extra:?}: {e}"
         );
     }
-    let o = ok(
-        amb(&dir)
-            .args(["logbook", "show", "--json"])
-            .output()
-            .unwrap(),
-        "show",
-    );
-    assert_eq!(
-        serde_json::from_slice::<Value>(&o.stdout).unwrap(),
-        serde_json::json!([])
-    );
+    // Refused before the logbook file is opened: none was created.
+    assert!(!dir.join("amb-logbook.sqlite").exists());
     let _ = std::fs::remove_dir_all(&dir);
 }
 

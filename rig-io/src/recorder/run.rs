@@ -245,6 +245,18 @@ impl Recorder {
     }
 }
 
+/// A recorder dropped without [`Recorder::finish`] (a run that ended in an error)
+/// still stops its writer, which closes the open record and drops its `notify`
+/// sender, so that whoever listens is not left waiting.
+impl Drop for Recorder {
+    fn drop(&mut self) {
+        self.stop.store(true, Ordering::SeqCst);
+        if let Some(t) = self.thread.take() {
+            let _ = t.join();
+        }
+    }
+}
+
 fn note_error(status: &RecorderStatus, e: String, errors: &mut Vec<String>) {
     status.write_errors.fetch_add(1, Ordering::Relaxed);
     if errors.len() < 20 {

@@ -1,5 +1,7 @@
 //! What the logbook stores: bearing sets and drop rows.
 
+use crate::error::LogbookError;
+use crate::time;
 use serde::Serialize;
 
 /// Defaults of a new bearing set's limits.
@@ -95,4 +97,103 @@ pub struct Added {
     pub rows: usize,
     /// Entries whose record the logbook already holds for that bearing position.
     pub duplicates: usize,
+}
+
+fn bad(what: &str, detail: String) -> LogbookError {
+    LogbookError::Input {
+        what: what.into(),
+        detail,
+    }
+}
+
+impl NewSet {
+    /// Refuse what cannot describe a set: empty names, a date that is not UTC, limits
+    /// that are not positive finite numbers.
+    pub fn validate(&self) -> Result<(), LogbookError> {
+        for (what, v) in [
+            ("rig", &self.rig),
+            ("bearing", &self.bearing),
+            ("serial", &self.serial),
+        ] {
+            if v.trim().is_empty() {
+                return Err(bad(what, "must not be empty".into()));
+            }
+        }
+        if !time::is_utc_stamp(&self.installed_utc) {
+            return Err(bad(
+                "install date",
+                format!(
+                    "`{}` is not YYYY-MM-DD or YYYY-MM-DDTHH:MM:SSZ",
+                    self.installed_utc
+                ),
+            ));
+        }
+        for (what, v) in [
+            ("utilisation limit", self.utilisation_limit),
+            ("dynamic factor", self.dynamic_factor),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(bad(what, format!("{v} must be a positive number")));
+            }
+        }
+        if self.max_overloads < 1 {
+            return Err(bad(
+                "max overloads",
+                format!("{} must be at least 1", self.max_overloads),
+            ));
+        }
+        if self.max_drops.is_some_and(|m| m < 1) {
+            return Err(bad("max drops", "must be at least 1".into()));
+        }
+        Ok(())
+    }
+}
+
+impl DropEntry {
+    /// Refuse a row that would corrupt the sums: a number that is not finite, a
+    /// negative load or use, a verdict the schema does not know, a time that is not UTC.
+    pub fn validate(&self) -> Result<(), LogbookError> {
+        let what = |k: &str| format!("{k} of bearing `{}` in {}", self.bearing, self.record_path);
+        let values = [
+            ("speed", Some(self.speed_rpm)),
+            ("D_val", Some(self.d_val)),
+            ("V_val", Some(self.v_val)),
+            ("peak load", self.peak_load_n),
+            ("load ratio", self.load_ratio_c0),
+            ("utilisation", self.utilisation),
+            ("sync time", self.sync_time_s),
+            ("speed loss", self.speed_loss_rpm),
+            ("friction coefficient", self.friction_coefficient),
+            ("race decay rate", self.race_decay_rate_1_s),
+            ("whirl onset", self.whirl_onset_s),
+            ("whirl frequency", self.whirl_frequency_hz),
+        ];
+        for (k, v) in values {
+            if let Some(v) = v.filter(|v| !v.is_finite()) {
+                return Err(bad(&what(k), format!("{v} is not a finite number")));
+            }
+        }
+        for (k, v) in [
+            ("peak load", self.peak_load_n),
+            ("load ratio", self.load_ratio_c0),
+            ("utilisation", self.utilisation),
+        ] {
+            if v.is_some_and(|v| v < 0.0) {
+                return Err(bad(&what(k), "must not be negative".into()));
+            }
+        }
+        if !matches!(self.verdict.as_str(), "pass" | "fail" | "unknown") {
+            return Err(bad(
+                &what("verdict"),
+                format!("`{}` is not pass, fail or unknown", self.verdict),
+            ));
+        }
+        if !time::is_utc_stamp(&self.record_time_utc) {
+            return Err(bad(
+                &what("record time"),
+                format!("`{}` is not a UTC time", self.record_time_utc),
+            ));
+        }
+        Ok(())
+    }
 }

@@ -16,6 +16,14 @@ pub enum LogbookError {
     Open { path: PathBuf, detail: String },
     #[error("no bearing set installed for rig `{rig}`, bearing `{bearing}`: start one with `amb logbook install --rig {rig} --bearing {bearing} --serial S`")]
     NoBearingSet { rig: String, bearing: String },
+    #[error("{record}: recorded {time}, before the first bearing set of rig `{rig}`, bearing `{bearing}` was installed ({first}); install the set it was dropped on with its --date, or check the record's time")]
+    BeforeFirstSet {
+        rig: String,
+        bearing: String,
+        record: String,
+        time: String,
+        first: String,
+    },
     #[error("no bearing `{bearing}`{} in the logbook (known: {known})", rig.as_ref().map(|r| format!(" on rig `{r}`")).unwrap_or_default())]
     UnknownBearing {
         rig: Option<String>,

@@ -26,7 +26,7 @@ pub use entry::{Added, BearingSet, DropEntry, DropRow, NewSet};
 pub use error::LogbookError;
 pub use summary::SetSummary;
 
-use rusqlite::{params, Connection, OptionalExtension};
+use rusqlite::{params, Connection, OptionalExtension, TransactionBehavior};
 use std::path::{Path, PathBuf};
 
 /// An open logbook.
@@ -84,17 +84,6 @@ fn row_from(r: &rusqlite::Row<'_>) -> rusqlite::Result<DropRow> {
     })
 }
 
-fn finite(what: &str, v: f64) -> Result<(), LogbookError> {
-    if v.is_finite() {
-        Ok(())
-    } else {
-        Err(LogbookError::Input {
-            what: what.into(),
-            detail: format!("{v} is not a finite number"),
-        })
-    }
-}
-
 impl Logbook {
     /// Open the logbook at `path`, creating it (and migrating its schema) as needed. A
     /// file that is not a logbook, or is damaged, or has a newer schema is refused and
@@ -108,6 +97,9 @@ impl Logbook {
             path: path.to_path_buf(),
             detail: e.to_string(),
         })?;
+        // Another writer's commit holds the file briefly: wait for it (a busy file is
+        // not a damaged one).
+        conn.busy_timeout(std::time::Duration::from_secs(10))?;
         // A damaged file shows here: SQLite reads the header and checks every page.
         let check: String = conn
             .query_row("PRAGMA quick_check", [], |r| r.get(0))
@@ -118,13 +110,6 @@ impl Logbook {
                 detail: format!("integrity check: {check}"),
             });
         }
-        conn.pragma_update(None, "journal_mode", "DELETE")
-            .map_err(corrupt)?;
-        conn.pragma_update(None, "synchronous", "FULL")
-            .map_err(corrupt)?;
-        conn.pragma_update(None, "foreign_keys", "ON")
-            .map_err(corrupt)?;
-        conn.busy_timeout(std::time::Duration::from_secs(10))?;
         let v = schema::version(&conn).map_err(corrupt)?;
         if v > schema::VERSION {
             return Err(LogbookError::NewerSchema {
@@ -145,6 +130,13 @@ impl Logbook {
                 });
             }
         }
+        // Only now, with the file known to be ours, the settings that may write to it.
+        conn.pragma_update(None, "journal_mode", "DELETE")
+            .map_err(corrupt)?;
+        conn.pragma_update(None, "synchronous", "FULL")
+            .map_err(corrupt)?;
+        conn.pragma_update(None, "foreign_keys", "ON")
+            .map_err(corrupt)?;
         schema::migrate(&mut conn, v)?;
         Ok(Logbook {
             conn,
@@ -159,52 +151,14 @@ impl Logbook {
     /// Start a new bearing set in its position; the set installed there before (if
     /// any) is marked replaced at the new one's install time.
     pub fn install(&mut self, s: &NewSet) -> Result<BearingSet, LogbookError> {
+        s.validate()?;
         let bad = |what: &str, detail: String| LogbookError::Input {
             what: what.into(),
             detail,
         };
-        for (what, v) in [
-            ("rig", &s.rig),
-            ("bearing", &s.bearing),
-            ("serial", &s.serial),
-        ] {
-            if v.trim().is_empty() {
-                return Err(bad(what, "must not be empty".into()));
-            }
-        }
-        if !time::is_utc_stamp(&s.installed_utc) {
-            return Err(bad(
-                "install date",
-                format!(
-                    "`{}` is not YYYY-MM-DD or YYYY-MM-DDTHH:MM:SSZ",
-                    s.installed_utc
-                ),
-            ));
-        }
-        finite("utilisation limit", s.utilisation_limit)?;
-        finite("dynamic factor", s.dynamic_factor)?;
-        if s.utilisation_limit <= 0.0 {
-            return Err(bad(
-                "utilisation limit",
-                format!("{} must be > 0", s.utilisation_limit),
-            ));
-        }
-        if s.dynamic_factor <= 0.0 {
-            return Err(bad(
-                "dynamic factor",
-                format!("{} must be > 0", s.dynamic_factor),
-            ));
-        }
-        if s.max_overloads < 1 {
-            return Err(bad(
-                "max overloads",
-                format!("{} must be at least 1", s.max_overloads),
-            ));
-        }
-        if s.max_drops.is_some_and(|m| m < 1) {
-            return Err(bad("max drops", "must be at least 1".into()));
-        }
-        let tx = self.conn.transaction()?;
+        let tx = self
+            .conn
+            .transaction_with_behavior(TransactionBehavior::Immediate)?;
         let serial_taken: Option<i64> = tx
             .query_row(
                 "SELECT id FROM bearing_set WHERE rig = ?1 AND serial = ?2",
@@ -218,6 +172,22 @@ impl Logbook {
                 format!(
                     "`{}` is already in this logbook for rig `{}`",
                     s.serial, s.rig
+                ),
+            ));
+        }
+        let current: Option<String> = tx
+            .query_row(
+                "SELECT installed_utc FROM bearing_set WHERE rig = ?1 AND bearing = ?2 AND replaced_utc IS NULL",
+                params![s.rig, s.bearing],
+                |r| r.get(0),
+            )
+            .optional()?;
+        if let Some(c) = current.filter(|c| s.installed_utc <= *c) {
+            return Err(bad(
+                "install date",
+                format!(
+                    "{} is not after {}, when the set now in {} / {} was installed",
+                    s.installed_utc, c, s.rig, s.bearing
                 ),
             ));
         }
@@ -251,38 +221,47 @@ impl Logbook {
 
     /// Add the entries of one record (one per bearing) in one transaction: all or
     /// none. An entry whose record the position already holds is counted as a
-    /// duplicate and not added again. Every entry's position needs an installed set.
+    /// duplicate and not added again. Each entry goes to the set that was in its
+    /// position at the record's time (installed at or before it, not yet replaced);
+    /// a record older than every set of its position, or a position without a set, is
+    /// refused.
     pub fn add_record(&mut self, entries: &[DropEntry]) -> Result<Added, LogbookError> {
         for e in entries {
-            for (what, v) in [
-                ("speed", e.speed_rpm),
-                ("D_val", e.d_val),
-                ("V_val", e.v_val),
-            ] {
-                finite(&format!("{what} of {} in {}", e.bearing, e.record_path), v)?;
-            }
-            if !matches!(e.verdict.as_str(), "pass" | "fail" | "unknown") {
-                return Err(LogbookError::Input {
-                    what: "verdict".into(),
-                    detail: format!("`{}` is not pass, fail or unknown", e.verdict),
-                });
-            }
+            e.validate()?;
         }
         let added_utc = time::now_utc();
-        let tx = self.conn.transaction()?;
+        let tx = self
+            .conn
+            .transaction_with_behavior(TransactionBehavior::Immediate)?;
         let mut out = Added::default();
         for e in entries {
+            // The set that was in the position when the drop happened.
             let set: Option<i64> = tx
                 .query_row(
-                    "SELECT id FROM bearing_set WHERE rig = ?1 AND bearing = ?2 AND replaced_utc IS NULL",
-                    params![e.rig, e.bearing],
+                    "SELECT id FROM bearing_set WHERE rig = ?1 AND bearing = ?2 AND installed_utc <= ?3
+                     AND (replaced_utc IS NULL OR ?3 < replaced_utc) ORDER BY installed_utc DESC LIMIT 1",
+                    params![e.rig, e.bearing, e.record_time_utc],
                     |r| r.get(0),
                 )
                 .optional()?;
             let Some(set) = set else {
-                return Err(LogbookError::NoBearingSet {
-                    rig: e.rig.clone(),
-                    bearing: e.bearing.clone(),
+                let first: Option<String> = tx.query_row(
+                    "SELECT min(installed_utc) FROM bearing_set WHERE rig = ?1 AND bearing = ?2",
+                    params![e.rig, e.bearing],
+                    |r| r.get(0),
+                )?;
+                return Err(match first {
+                    Some(first) => LogbookError::BeforeFirstSet {
+                        rig: e.rig.clone(),
+                        bearing: e.bearing.clone(),
+                        record: e.record_path.clone(),
+                        time: e.record_time_utc.clone(),
+                        first,
+                    },
+                    None => LogbookError::NoBearingSet {
+                        rig: e.rig.clone(),
+                        bearing: e.bearing.clone(),
+                    },
                 });
             };
             let n = tx.execute(
@@ -323,19 +302,6 @@ impl Logbook {
         Ok(out)
     }
 
-    /// Whether the logbook holds the record `hash` (for any bearing).
-    pub fn has_record(&self, hash: &str) -> Result<bool, LogbookError> {
-        Ok(self
-            .conn
-            .query_row(
-                "SELECT 1 FROM drop_row WHERE record_hash = ?1 LIMIT 1",
-                [hash],
-                |_| Ok(()),
-            )
-            .optional()?
-            .is_some())
-    }
-
     /// Every bearing set, installed and replaced, by rig, bearing and install order.
     pub fn sets(&self) -> Result<Vec<BearingSet>, LogbookError> {
         let mut st = self.conn.prepare(&format!(
@@ -370,6 +336,7 @@ impl Logbook {
         if let Some(b) = bearing {
             if !sets.iter().any(|s| s.bearing == b) {
                 let mut known: Vec<String> = sets.iter().map(|s| s.bearing.clone()).collect();
+                known.sort();
                 known.dedup();
                 return Err(LogbookError::UnknownBearing {
                     rig: None,
@@ -459,14 +426,15 @@ mod tests {
         }
         // A new set in the position: the old one is replaced; the same record is still
         // a duplicate there.
-        lb.install(&new_set("a", "S2")).unwrap();
-        assert_eq!(
-            lb.add_record(&[entry("a", "h1", 0.01)]).unwrap().duplicates,
-            1
-        );
+        let mut second = new_set("a", "S2");
+        second.installed_utc = "2026-12-02".into();
+        lb.install(&second).unwrap();
+        let mut late = entry("a", "h1", 0.01);
+        late.record_time_utc = "2026-12-03T00:00:00Z".into();
+        assert_eq!(lb.add_record(&[late]).unwrap().duplicates, 1);
         let sets = lb.sets().unwrap();
         assert_eq!(sets.len(), 2);
-        assert_eq!(sets[0].replaced_utc.as_deref(), Some("2026-12-01"));
+        assert_eq!(sets[0].replaced_utc.as_deref(), Some("2026-12-02"));
         assert!(
             lb.install(&new_set("b", "S2")).is_err(),
             "a serial is one set"
@@ -512,6 +480,60 @@ mod tests {
     }
 
     #[test]
+    fn a_drop_goes_to_the_set_that_was_in_place_at_its_time() {
+        let p = temp("by-time");
+        let mut lb = Logbook::open(&p).unwrap();
+        lb.install(&new_set("a", "S1")).unwrap();
+        let mut second = new_set("a", "S2");
+        second.installed_utc = "2026-12-20".into();
+        lb.install(&second).unwrap();
+        // Recorded on the first set, added after the replacement.
+        let mut old = entry("a", "h-old", 0.01);
+        old.record_time_utc = "2026-12-10T08:00:00Z".into();
+        lb.add_record(&[old]).unwrap();
+        lb.add_record(&[entry("a", "h-new", 0.02)]).unwrap();
+        assert_eq!(lb.rows(1).unwrap()[0].entry.record_hash, "h-old");
+        assert_eq!(lb.rows(2).unwrap()[0].entry.record_hash, "h-new");
+        // Older than every set of the position: refused, naming the record.
+        let mut older = entry("a", "h-older", 0.01);
+        older.record_time_utc = "2026-11-01T00:00:00Z".into();
+        let e = lb.add_record(&[older]).unwrap_err();
+        assert!(matches!(e, LogbookError::BeforeFirstSet { .. }), "{e}");
+        // A new set must come after the one in place.
+        let mut early = new_set("a", "S3");
+        early.installed_utc = "2026-12-15".into();
+        assert!(lb
+            .install(&early)
+            .unwrap_err()
+            .to_string()
+            .contains("not after"));
+        let _ = std::fs::remove_file(&p);
+    }
+
+    #[test]
+    fn rows_that_would_corrupt_the_sums_are_refused() {
+        let p = temp("finite");
+        let mut lb = Logbook::open(&p).unwrap();
+        lb.install(&new_set("a", "S1")).unwrap();
+        let cases: [fn(&mut DropEntry); 4] = [
+            |e| e.utilisation = Some(f64::INFINITY),
+            |e| e.load_ratio_c0 = Some(f64::NAN),
+            |e| e.utilisation = Some(-1e-3),
+            |e| e.record_time_utc = "yesterday".into(),
+        ];
+        for (k, f) in cases.iter().enumerate() {
+            let mut e = entry("a", &format!("h{k}"), 0.01);
+            f(&mut e);
+            assert!(
+                matches!(lb.add_record(&[e]), Err(LogbookError::Input { .. })),
+                "case {k}"
+            );
+        }
+        assert!(lb.rows(1).unwrap().is_empty());
+        let _ = std::fs::remove_file(&p);
+    }
+
+    #[test]
     fn damaged_and_foreign_files_are_refused_and_kept() {
         let p = temp("garbage");
         std::fs::write(&p, vec![0x5au8; 8192]).unwrap();
@@ -520,13 +542,21 @@ mod tests {
         assert!(e.to_string().contains(&p.display().to_string()));
         assert_eq!(std::fs::read(&p).unwrap(), vec![0x5au8; 8192]);
         let _ = std::fs::remove_file(&p);
+        // A foreign database in WAL mode: refused without a byte changed (setting the
+        // journal mode before the check would rewrite its header).
         let c = Connection::open(&p).unwrap();
-        c.execute_batch("CREATE TABLE t(x)").unwrap();
+        let _: String = c
+            .query_row("PRAGMA journal_mode = WAL", [], |r| r.get(0))
+            .unwrap();
+        c.execute_batch("CREATE TABLE t(x); INSERT INTO t VALUES (1)")
+            .unwrap();
         drop(c);
+        let before = std::fs::read(&p).unwrap();
         assert!(matches!(
             Logbook::open(&p),
             Err(LogbookError::Corrupt { .. })
         ));
+        assert_eq!(std::fs::read(&p).unwrap(), before);
         let _ = std::fs::remove_file(&p);
         let c = Connection::open(&p).unwrap();
         c.pragma_update(None, "user_version", 99).unwrap();

@@ -2,9 +2,9 @@
 //!
 //! Version 1:
 //! - `bearing_set`: one physical set of backup bearings in one bearing position of a
-//!   rig (`rig`, `bearing` as the drop records name them), with its serial number,
-//!   installed and replaced times and the limits its advice is judged against. At most
-//!   one set per position is installed (not replaced) at a time.
+//!   rig (`rig`, `bearing` as the drop records name them), with its serial number
+//!   (once per rig), installed and replaced times and the limits its advice is judged
+//!   against. At most one set per position is installed (not replaced) at a time.
 //! - `drop_row`: one row per drop and bearing, append-only (triggers refuse UPDATE and
 //!   DELETE); `UNIQUE(rig, bearing, record_hash)` counts a record once per position,
 //!   whichever set it was added to.
@@ -32,6 +32,7 @@ CREATE TABLE bearing_set (
     note TEXT NOT NULL DEFAULT ''
 );
 CREATE UNIQUE INDEX bearing_set_installed ON bearing_set (rig, bearing) WHERE replaced_utc IS NULL;
+CREATE UNIQUE INDEX bearing_set_serial ON bearing_set (rig, serial);
 
 CREATE TABLE drop_row (
     id INTEGER PRIMARY KEY,

@@ -15,14 +15,14 @@ use base64::Engine;
 use std::fmt::Write;
 use std::path::{Path, PathBuf};
 
-fn esc(s: &str) -> String {
+pub(crate) fn esc(s: &str) -> String {
     s.replace('&', "&amp;")
         .replace('<', "&lt;")
         .replace('>', "&gt;")
         .replace('"', "&quot;")
 }
 
-fn img(path: &Path) -> Option<String> {
+pub(crate) fn img(path: &Path) -> Option<String> {
     let b = std::fs::read(path).ok()?;
     Some(format!(
         "<img alt=\"{}\" src=\"data:image/png;base64,{}\">",
@@ -31,7 +31,7 @@ fn img(path: &Path) -> Option<String> {
     ))
 }
 
-fn num(v: Option<f64>, f: impl Fn(f64) -> String) -> String {
+pub(crate) fn num(v: Option<f64>, f: impl Fn(f64) -> String) -> String {
     v.map(f).unwrap_or_else(|| "–".into())
 }
 

@@ -7,7 +7,6 @@ pub mod report;
 
 use crate::severity::{analyze_file, AnalyzeError, Report, Settings};
 use amb_logbook::{time, DropEntry};
-use sha2::{Digest, Sha256};
 use std::path::{Path, PathBuf};
 
 #[derive(Debug, thiserror::Error)]
@@ -25,10 +24,7 @@ pub enum EntryError {
 
 /// SHA-256 of the file's bytes, hex: the same drop is the same record wherever it is.
 pub fn record_hash(bytes: &[u8]) -> String {
-    Sha256::digest(bytes)
-        .iter()
-        .map(|b| format!("{b:02x}"))
-        .collect()
+    rig_io::recorder::mcap_out::sha256_hex(bytes)
 }
 
 /// When the drop happened: the record's trigger wall time (drop records), else the
@@ -108,11 +104,31 @@ pub fn entries_of_file(path: &Path, settings: &Settings) -> Result<Vec<DropEntry
 }
 
 /// The drop files named by `inputs`: files as given; a campaign's output folder (it
-/// holds `campaign.json`) gives its runs' records, `runs/<id>/record/drop-*.mcap`;
-/// any other folder (a recorder's) is walked for `*.mcap`. Hidden files (a writer's
-/// `.NAME.partial-PID`) are skipped; each folder's files come in name order.
+/// holds `campaign.json`, wherever it is found) gives its runs' records,
+/// `runs/<id>/record/drop-*.mcap`; any other folder (a recorder's) is walked for
+/// `*.mcap`. Hidden files (a writer's `.NAME.partial-PID`) and symbolic links to
+/// folders are skipped; each folder's entries come in name order.
 pub fn drop_files(inputs: &[PathBuf]) -> Result<Vec<PathBuf>, EntryError> {
+    fn is_record(f: &Path) -> bool {
+        let in_record = f
+            .parent()
+            .and_then(Path::file_name)
+            .is_some_and(|n| n == "record");
+        let drop = f
+            .file_name()
+            .is_some_and(|n| n.to_string_lossy().starts_with("drop-"));
+        in_record && drop
+    }
     fn walk(dir: &Path, out: &mut Vec<PathBuf>) -> Result<(), EntryError> {
+        if dir.join(crate::campaign::out_dir::MARKER).is_file() {
+            let mut all = Vec::new();
+            walk_plain(&dir.join("runs"), &mut all)?;
+            out.extend(all.into_iter().filter(|f| is_record(f)));
+            return Ok(());
+        }
+        walk_plain(dir, out)
+    }
+    fn walk_plain(dir: &Path, out: &mut Vec<PathBuf>) -> Result<(), EntryError> {
         let read = |e| EntryError::Read {
             path: dir.display().to_string(),
             source: e,
@@ -127,7 +143,10 @@ pub fn drop_files(inputs: &[PathBuf]) -> Result<Vec<PathBuf>, EntryError> {
             let hidden = p
                 .file_name()
                 .is_some_and(|n| n.to_string_lossy().starts_with('.'));
-            if hidden {
+            let link = p
+                .symlink_metadata()
+                .is_ok_and(|m| m.file_type().is_symlink());
+            if hidden || (link && p.is_dir()) {
                 continue;
             }
             if p.is_dir() {
@@ -140,20 +159,7 @@ pub fn drop_files(inputs: &[PathBuf]) -> Result<Vec<PathBuf>, EntryError> {
     }
     let mut out = Vec::new();
     for p in inputs {
-        if p.join("campaign.json").is_file() {
-            let mut all = Vec::new();
-            walk(&p.join("runs"), &mut all)?;
-            out.extend(all.into_iter().filter(|f| {
-                let in_record = f
-                    .parent()
-                    .and_then(Path::file_name)
-                    .is_some_and(|n| n == "record");
-                let drop = f
-                    .file_name()
-                    .is_some_and(|n| n.to_string_lossy().starts_with("drop-"));
-                in_record && drop
-            }));
-        } else if p.is_dir() {
+        if p.is_dir() {
             walk(p, &mut out)?;
         } else {
             out.push(p.clone());
@@ -162,11 +168,20 @@ pub fn drop_files(inputs: &[PathBuf]) -> Result<Vec<PathBuf>, EntryError> {
     Ok(out)
 }
 
+/// Why the controller's logbook could not start.
+#[derive(Debug, thiserror::Error)]
+pub enum FollowError {
+    #[error(transparent)]
+    Logbook(#[from] amb_logbook::LogbookError),
+    #[error("cannot start the logbook thread: {0}")]
+    Thread(std::io::Error),
+}
+
 /// The logbook side of `amb controller --record DIR --logbook FILE`: a thread that
 /// adds each record the recorder reports complete (`RecorderConfig::notify`), off the
 /// control loop and the recorder's writer.
 pub struct Follower {
-    thread: std::thread::JoinHandle<Vec<String>>,
+    thread: std::thread::JoinHandle<()>,
 }
 
 impl Follower {
@@ -176,22 +191,20 @@ impl Follower {
     pub fn start(
         db: &Path,
         who: &'static str,
-    ) -> Result<(std::sync::mpsc::Sender<(u64, PathBuf)>, Follower), amb_logbook::LogbookError>
-    {
+    ) -> Result<(std::sync::mpsc::Sender<(u64, PathBuf)>, Follower), FollowError> {
         let mut lb = amb_logbook::Logbook::open(db)?;
         let (tx, rx) = std::sync::mpsc::channel::<(u64, PathBuf)>();
         let db = db.to_path_buf();
         let thread = std::thread::Builder::new()
             .name("amb-logbook".into())
             .spawn(move || {
-                let mut lines = Vec::new();
                 let settings = Settings::default();
                 for (n, path) in rx {
                     let r = entries_of_file(&path, &settings)
                         .map_err(|e| e.to_string())
                         .and_then(|e| lb.add_record(&e).map_err(|e| e.to_string()));
-                    let line = match r {
-                        Ok(a) => format!(
+                    match r {
+                        Ok(a) => eprintln!(
                             "{who}: logbook {}: drop {n} ({}): {} bearing rows added{}",
                             db.display(),
                             path.display(),
@@ -202,30 +215,23 @@ impl Follower {
                                 String::new()
                             }
                         ),
-                        Err(e) => format!(
+                        Err(e) => eprintln!(
                             "{who}: logbook {}: drop {n} ({}) not added: {e}",
                             db.display(),
                             path.display()
                         ),
-                    };
-                    eprintln!("{line}");
-                    lines.push(line);
+                    }
                 }
-                lines
             })
-            .map_err(|e| amb_logbook::LogbookError::Open {
-                path: PathBuf::from("amb-logbook thread"),
-                detail: e.to_string(),
-            })?;
+            .map_err(FollowError::Thread)?;
         Ok((tx, Follower { thread }))
     }
 
-    /// Wait until every record sent before the senders were dropped is added; the
-    /// lines told.
-    pub fn finish(self) -> Vec<String> {
-        self.thread
-            .join()
-            .unwrap_or_else(|_| vec!["the logbook thread panicked".into()])
+    /// Wait until every record sent before the senders were dropped is added.
+    pub fn finish(self) {
+        if self.thread.join().is_err() {
+            eprintln!("the logbook thread panicked");
+        }
     }
 }
 
@@ -251,7 +257,18 @@ mod tests {
         touch("rec/drop-000009.mcap");
         touch("rec/notes.txt");
         touch("rec/.hidden.mcap");
-        let got = drop_files(&[d.join("camp"), d.join("rec"), d.join("one.mcap")]).unwrap();
+        // A campaign inside a folder is still a campaign; a link back up is no loop.
+        touch("outer/c2/campaign.json");
+        touch("outer/c2/runs/x/record/drop-000001.mcap");
+        touch("outer/c2/runs/x/plant.mcap");
+        std::os::unix::fs::symlink(&d, d.join("outer/loop")).unwrap();
+        let got = drop_files(&[
+            d.join("camp"),
+            d.join("rec"),
+            d.join("one.mcap"),
+            d.join("outer"),
+        ])
+        .unwrap();
         let rel: Vec<String> = got
             .iter()
             .map(|p| p.strip_prefix(&d).unwrap().display().to_string())
@@ -263,7 +280,8 @@ mod tests {
                 "camp/runs/a/record/drop-000002.mcap",
                 "camp/runs/b/record/drop-000001.mcap",
                 "rec/drop-000009.mcap",
-                "one.mcap"
+                "one.mcap",
+                "outer/c2/runs/x/record/drop-000001.mcap"
             ]
         );
         let _ = std::fs::remove_dir_all(&d);

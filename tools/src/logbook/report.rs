@@ -5,22 +5,15 @@
 //! friction and race-decay indicators — its flagged condition changes and its table
 //! of drops.
 
+use crate::campaign::report::{esc, img};
 use crate::plot::{x_panels, Panel, PlotError, Series};
 use amb_logbook::DropRow;
 use amb_logbook::SetSummary;
-use base64::Engine;
 use std::fmt::Write;
 use std::path::Path;
 
-fn esc(s: &str) -> String {
-    s.replace('&', "&amp;")
-        .replace('<', "&lt;")
-        .replace('>', "&gt;")
-        .replace('"', "&quot;")
-}
-
 fn num(v: Option<f64>, digits: usize) -> String {
-    v.map_or_else(|| "–".into(), |x| format!("{x:.digits$}"))
+    crate::campaign::report::num(v, |x| format!("{x:.digits$}"))
 }
 
 /// (drop numbers, values) of the rows that have `f`, NaN where they do not (a gap).
@@ -30,8 +23,8 @@ fn column(rows: &[DropRow], f: impl Fn(&DropRow) -> Option<f64>) -> (Vec<f64>, V
         .unzip()
 }
 
-/// The trend plot of one set, as PNG bytes (drawn into `tmp`, read back).
-fn trend_png(s: &SetSummary, rows: &[DropRow], tmp: &Path) -> Result<Vec<u8>, PlotError> {
+/// The trend plot of one set as an `<img>` element (drawn into `tmp`, read back).
+fn trend_img(s: &SetSummary, rows: &[DropRow], tmp: &Path) -> Result<String, PlotError> {
     let (n, ratio) = column(rows, |r| r.entry.load_ratio_c0);
     let (_, usage) = column(rows, |r| r.entry.utilisation);
     let mut sum = 0.0;
@@ -148,9 +141,9 @@ fn trend_png(s: &SetSummary, rows: &[DropRow], tmp: &Path) -> Result<Vec<u8>, Pl
         &panels,
         None,
     )?;
-    std::fs::read(tmp).map_err(|e| PlotError {
+    img(tmp).ok_or_else(|| PlotError {
         path: tmp.to_path_buf(),
-        what: e.to_string(),
+        what: "cannot read the plot back".into(),
     })
 }
 
@@ -220,13 +213,7 @@ pub fn html(
             }
             h.push_str("</ul>");
         }
-        let png = trend_png(s, rows, tmp_png)?;
-        let _ = write!(
-            h,
-            "<img alt=\"trend {}\" src=\"data:image/png;base64,{}\">",
-            esc(&set.bearing),
-            base64::engine::general_purpose::STANDARD.encode(png)
-        );
+        h.push_str(&trend_img(s, rows, tmp_png)?);
         h.push_str(
             "<table><tr><th>drop</th><th>record</th><th>time</th><th>speed (rpm)</th><th>load / C0</th>\
              <th>L10 use</th><th>D_val</th><th>V_val (1/s)</th><th>t_sync (ms)</th><th>mu</th>\

@@ -417,7 +417,7 @@ fn bearing_report(
         phases,
         sync,
     };
-    let condition = wear::condition(b, bushing, last_sync);
+    let condition = wear::condition(b, bushing, &sync_times, last_sync);
 
     BearingReport {
         name: info.name.clone(),

@@ -3,9 +3,11 @@
 //! slip phase and the decay rate of the race speed once it has synchronised.
 //!
 //! - **Friction coefficient** μ̂ = ∫|F_t| dt / ∫F_n dt over the samples in contact
-//!   before the contact synchronises (while the race or roller still slips on the rotor
-//!   surface, so that the tangential force is the Coulomb friction μ·F_n of the contact
-//!   law, 000_… section 4). A planetary bearing sums its units. Worn races and degraded
+//!   before each contact synchronises (while its race or roller still slips on the
+//!   rotor surface, so that the tangential force is the Coulomb friction μ·F_n of the
+//!   contact law, 000_… section 4); a contact that never synchronises slips through the
+//!   whole record and counts all of it. A planetary bearing sums its units, each up to
+//!   its own synchronisation. Worn races and degraded
 //!   lubrication raise it (Janse van Rensburg's D_val correlation, 000_… 6.1, is
 //!   explained by "the continuous growing of inner friction inside the bearing").
 //! - **Race-speed decay rate** λ̂ = −d ln|ω| / dt, the least-squares slope of ln|ω| of
@@ -18,6 +20,17 @@ use serde::Serialize;
 /// Fewest samples (and shortest span, s) of a decay-rate fit.
 pub const MIN_DECAY_SAMPLES: usize = 20;
 pub const MIN_DECAY_SPAN_S: f64 = 0.05;
+
+/// Why an indicator has no value (its text is the report's `*_reason`).
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum Unavailable {
+    #[error("the record has no tangential contact force (a controller record carries normal forces only)")]
+    NoTangentialForce,
+    #[error("no contact before the synchronisation")]
+    NoSlipContact,
+    #[error("{samples} samples over {span_s:.3} s after the synchronisation (a fit needs {MIN_DECAY_SAMPLES} over {MIN_DECAY_SPAN_S} s)")]
+    ShortDecay { samples: usize, span_s: f64 },
+}
 
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct ConditionReport {
@@ -45,37 +58,37 @@ fn friction_integrals(t: &[f64], fn_n: &[f64], ft_n: &[f64], until_s: f64) -> (f
     (num, den)
 }
 
-/// μ̂ of the bearing `b`, slip phase ending at `sync_s` (the whole record when the
-/// contact never synchronised).
-pub fn friction_coefficient(b: &BearingSeries, sync_s: Option<f64>) -> Result<f64, String> {
-    let until = sync_s.unwrap_or(f64::INFINITY);
+/// μ̂ of the bearing `b`; `sync_s[k]` ends the slip phase of contact k (in the order
+/// of `b.contacts()`; missing or `None`: the contact slips through the whole record).
+pub fn friction_coefficient(b: &BearingSeries, sync_s: &[Option<f64>]) -> Result<f64, Unavailable> {
+    let until = |k: usize| sync_s.get(k).copied().flatten().unwrap_or(f64::INFINITY);
     let (mut num, mut den) = (0.0, 0.0);
     let mut any_tangential = false;
     if b.units.is_empty() {
         any_tangential |= b.tangential_force_n.iter().any(|f| *f != 0.0);
-        let (a, c) = friction_integrals(&b.t_s, &b.normal_force_n, &b.tangential_force_n, until);
+        let (a, c) = friction_integrals(&b.t_s, &b.normal_force_n, &b.tangential_force_n, until(0));
         num += a;
         den += c;
     } else {
-        for u in &b.units {
+        for (k, u) in b.units.iter().enumerate() {
             any_tangential |= u.tangential_force_n.iter().any(|f| *f != 0.0);
             let (a, c) =
-                friction_integrals(&u.t_s, &u.normal_force_n, &u.tangential_force_n, until);
+                friction_integrals(&u.t_s, &u.normal_force_n, &u.tangential_force_n, until(k));
             num += a;
             den += c;
         }
     }
     if !any_tangential {
-        return Err("the record has no tangential contact force (a controller record carries normal forces only)".into());
+        return Err(Unavailable::NoTangentialForce);
     }
     if den <= 0.0 {
-        return Err("no contact before the synchronisation".into());
+        return Err(Unavailable::NoSlipContact);
     }
     Ok(num / den)
 }
 
 /// λ̂ from the speed series `w` at times `t` after `from_s`.
-pub fn decay_rate(t: &[f64], w: &[f64], from_s: f64) -> Result<f64, String> {
+pub fn decay_rate(t: &[f64], w: &[f64], from_s: f64) -> Result<f64, Unavailable> {
     let pts: Vec<(f64, f64)> = t
         .iter()
         .zip(w)
@@ -87,13 +100,10 @@ pub fn decay_rate(t: &[f64], w: &[f64], from_s: f64) -> Result<f64, String> {
         _ => 0.0,
     };
     if pts.len() < MIN_DECAY_SAMPLES || span < MIN_DECAY_SPAN_S {
-        return Err(format!(
-            "{} samples over {:.3} s after the synchronisation (a fit needs {} over {} s)",
-            pts.len(),
-            span,
-            MIN_DECAY_SAMPLES,
-            MIN_DECAY_SPAN_S
-        ));
+        return Err(Unavailable::ShortDecay {
+            samples: pts.len(),
+            span_s: span,
+        });
     }
     let n = pts.len() as f64;
     let mt = pts.iter().map(|p| p.0).sum::<f64>() / n;
@@ -103,17 +113,23 @@ pub fn decay_rate(t: &[f64], w: &[f64], from_s: f64) -> Result<f64, String> {
     Ok(-sxy / sxx)
 }
 
-/// The condition indicators of `b`: `sync` is the synchronisation time of the contact
-/// that synchronised last and `last_contact` its index in `b.contacts()`.
-pub fn condition(b: &BearingSeries, bushing: bool, sync: Option<(usize, f64)>) -> ConditionReport {
-    let (friction, friction_reason) = match friction_coefficient(b, sync.map(|s| s.1)) {
+/// The condition indicators of `b`: `contact_sync[k]` is the synchronisation time of
+/// contact k (empty for a bushing), `last` the index and time of the contact that
+/// synchronised last when all did.
+pub fn condition(
+    b: &BearingSeries,
+    bushing: bool,
+    contact_sync: &[Option<f64>],
+    last: Option<(usize, f64)>,
+) -> ConditionReport {
+    let (friction, friction_reason) = match friction_coefficient(b, contact_sync) {
         Ok(m) => (Some(m), None),
-        Err(e) => (None, Some(e)),
+        Err(e) => (None, Some(e.to_string())),
     };
     let (decay, decay_reason) = if bushing {
         (None, Some("a bushing has no spinning part".to_string()))
     } else {
-        match sync {
+        match last {
             None => (
                 None,
                 Some("not synchronised by the end of the record".to_string()),
@@ -123,7 +139,7 @@ pub fn condition(b: &BearingSeries, bushing: bool, sync: Option<(usize, f64)>) -
                 match contacts.get(i) {
                     Some(c) => match decay_rate(c.t_s, c.speed_rad_s, ts) {
                         Ok(l) => (Some(l), None),
-                        Err(e) => (None, Some(e)),
+                        Err(e) => (None, Some(e.to_string())),
                     },
                     None => (None, Some("no such contact".to_string())),
                 }
