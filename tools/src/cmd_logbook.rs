@@ -33,7 +33,8 @@ pub enum LogbookCmd {
         /// bb-expander-end).
         #[arg(long)]
         bearing: String,
-        /// The set's serial number.
+        /// The set's serial number. The serial of the set in place, given again,
+        /// corrects that set (date, limits, note) while it holds no drops.
         #[arg(long)]
         serial: String,
         /// Install date, YYYY-MM-DD or YYYY-MM-DDTHH:MM:SSZ (default: now, UTC).
@@ -236,10 +237,15 @@ pub fn cmd_logbook(a: &LogbookArgs) -> Result<(), LogbookCmdError> {
             // Refused before the logbook file is created or touched.
             new.validate()?;
             let mut lb = Logbook::open(&a.db)?;
+            let again = lb.sets()?.iter().any(|x| {
+                (&x.rig, &x.bearing, &x.serial) == (&new.rig, &new.bearing, &new.serial)
+                    && x.replaced_utc.is_none()
+            });
             let set = lb.install(&new)?;
             println!(
-                "{}: bearing set {} installed in {} / {} on {}",
+                "{}: bearing set {} {} in {} / {} on {}",
                 a.db.display(),
+                if again { "corrected" } else { "installed" },
                 set.serial,
                 set.rig,
                 set.bearing,

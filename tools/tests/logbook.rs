@@ -456,3 +456,72 @@ fn the_controller_adds_its_drops_by_itself() {
     let _ = std::fs::remove_dir_all(&dir);
     support::remove_leftovers(&before);
 }
+
+/// A set entered with today's default date, while an older record is still to be
+/// added: the record is refused naming both times, the set's date is corrected by
+/// installing its serial again, and the record then lands on it.
+#[test]
+fn an_older_record_is_refused_until_the_set_date_is_corrected() {
+    let dir = tmp("corrected");
+    let rig = root().join("configs/rigs/expander.toml");
+    drop_run(&dir, &rig, 0.0, "old.mcap");
+    let f = std::fs::File::options()
+        .write(true)
+        .open(dir.join("old.mcap"))
+        .unwrap();
+    // 2026-12-20T00:00:00Z
+    f.set_modified(std::time::UNIX_EPOCH + std::time::Duration::from_secs(1_797_724_800))
+        .unwrap();
+    drop(f);
+    let install = |b: &str, s: &str, date: Option<&str>| {
+        let mut c = amb(&dir);
+        c.args(["logbook", "install", "--rig", "expander", "--bearing", b])
+            .args(["--serial", s]);
+        if let Some(d) = date {
+            c.args(["--date", d]);
+        }
+        ok(c.output().unwrap(), "install")
+    };
+    for (b, s) in [("expander-end", "E-1"), ("generator-end", "G-1")] {
+        install(b, s, None);
+    }
+    let o = amb(&dir)
+        .args(["logbook", "add", "old.mcap"])
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    let e = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        e.contains("2026-12-20T00:00:00Z") && e.contains("before the first bearing set"),
+        "{e}"
+    );
+    for (b, s) in [("expander-end", "E-1"), ("generator-end", "G-1")] {
+        let o = install(b, s, Some("2026-12-19"));
+        let out = String::from_utf8_lossy(&o.stdout);
+        assert!(
+            out.contains("corrected") && out.contains("2026-12-19"),
+            "{out}"
+        );
+    }
+    ok(
+        amb(&dir)
+            .args(["logbook", "add", "old.mcap"])
+            .output()
+            .unwrap(),
+        "add",
+    );
+    let o = ok(
+        amb(&dir)
+            .args(["logbook", "show", "--json"])
+            .output()
+            .unwrap(),
+        "show",
+    );
+    let v: Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(v.as_array().map(Vec::len), Some(2), "{v}");
+    for s in v.as_array().unwrap() {
+        assert_eq!(s["drops"], 1, "{s}");
+        assert_eq!(s["set"]["installed_utc"], "2026-12-19", "{s}");
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}

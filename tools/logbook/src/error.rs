@@ -16,7 +16,7 @@ pub enum LogbookError {
     Open { path: PathBuf, detail: String },
     #[error("no bearing set installed for rig `{rig}`, bearing `{bearing}`: start one with `amb logbook install --rig {rig} --bearing {bearing} --serial S`")]
     NoBearingSet { rig: String, bearing: String },
-    #[error("{record}: recorded {time}, before the first bearing set of rig `{rig}`, bearing `{bearing}` was installed ({first}); install the set it was dropped on with its --date, or check the record's time")]
+    #[error("{record}: recorded {time}, before the first bearing set of rig `{rig}`, bearing `{bearing}` was installed ({first}); install the set it was dropped on with its --date (or, while the first set holds no drops, install its serial again with the right --date), or check the record's time")]
     BeforeFirstSet {
         rig: String,
         bearing: String,

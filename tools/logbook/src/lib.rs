@@ -150,6 +150,11 @@ impl Logbook {
 
     /// Start a new bearing set in its position; the set installed there before (if
     /// any) is marked replaced at the new one's install time.
+    ///
+    /// Installing again the serial of the set in place corrects that set (its date,
+    /// limits and note) as long as no drop has been added to it: a set entered with
+    /// the wrong date, or with today's default when earlier drops are still to be
+    /// added, is put right without a new logbook. Once it holds drops it is refused.
     pub fn install(&mut self, s: &NewSet) -> Result<BearingSet, LogbookError> {
         s.validate()?;
         let bad = |what: &str, detail: String| LogbookError::Input {
@@ -159,6 +164,83 @@ impl Logbook {
         let tx = self
             .conn
             .transaction_with_behavior(TransactionBehavior::Immediate)?;
+        let in_place: Option<(i64, String, String)> = tx
+            .query_row(
+                "SELECT id, serial, installed_utc FROM bearing_set WHERE rig = ?1 AND bearing = ?2 AND replaced_utc IS NULL",
+                params![s.rig, s.bearing],
+                |r| Ok((r.get(0)?, r.get(1)?, r.get(2)?)),
+            )
+            .optional()?;
+        if let Some((id, serial, was)) = in_place.clone().filter(|p| p.1 == s.serial) {
+            let drops: i64 = tx.query_row(
+                "SELECT count(*) FROM drop_row WHERE set_id = ?1",
+                [id],
+                |r| r.get(0),
+            )?;
+            if drops > 0 {
+                return Err(bad(
+                    "serial",
+                    format!(
+                        "`{serial}` is the set in {} / {} since {was} and holds {drops} drops: its date and limits stay as they were judged (a new set needs a new serial)",
+                        s.rig, s.bearing
+                    ),
+                ));
+            }
+            let before: Option<String> = tx
+                .query_row(
+                    "SELECT max(installed_utc) FROM bearing_set WHERE rig = ?1 AND bearing = ?2 AND replaced_utc IS NOT NULL",
+                    params![s.rig, s.bearing],
+                    |r| r.get(0),
+                )?;
+            if let Some(b) = before.filter(|b| s.installed_utc <= *b) {
+                return Err(bad(
+                    "install date",
+                    format!(
+                        "{} is not after {b}, when the set before `{serial}` in {} / {} was installed",
+                        s.installed_utc, s.rig, s.bearing
+                    ),
+                ));
+            }
+            // The set before keeps its drops: none of them may fall after the new date.
+            let later: i64 = tx.query_row(
+                "SELECT count(*) FROM drop_row d JOIN bearing_set b ON d.set_id = b.id
+                 WHERE b.rig = ?1 AND b.bearing = ?2 AND b.replaced_utc = ?3 AND d.record_time_utc >= ?4",
+                params![s.rig, s.bearing, was, s.installed_utc],
+                |r| r.get(0),
+            )?;
+            if later > 0 {
+                return Err(bad(
+                    "install date",
+                    format!(
+                        "{}: {later} drops of the set before `{serial}` in {} / {} were recorded at or after it",
+                        s.installed_utc, s.rig, s.bearing
+                    ),
+                ));
+            }
+            tx.execute(
+                "UPDATE bearing_set SET replaced_utc = ?3 WHERE rig = ?1 AND bearing = ?2 AND replaced_utc = ?4",
+                params![s.rig, s.bearing, s.installed_utc, was],
+            )?;
+            tx.execute(
+                "UPDATE bearing_set SET installed_utc = ?2, utilisation_limit = ?3, dynamic_factor = ?4, max_overloads = ?5, max_drops = ?6, note = ?7 WHERE id = ?1",
+                params![
+                    id,
+                    s.installed_utc,
+                    s.utilisation_limit,
+                    s.dynamic_factor,
+                    s.max_overloads,
+                    s.max_drops,
+                    s.note
+                ],
+            )?;
+            let set = tx.query_row(
+                &format!("SELECT {SET_COLUMNS} FROM bearing_set WHERE id = ?1"),
+                [id],
+                set_from,
+            )?;
+            tx.commit()?;
+            return Ok(set);
+        }
         let serial_taken: Option<i64> = tx
             .query_row(
                 "SELECT id FROM bearing_set WHERE rig = ?1 AND serial = ?2",
@@ -175,14 +257,7 @@ impl Logbook {
                 ),
             ));
         }
-        let current: Option<String> = tx
-            .query_row(
-                "SELECT installed_utc FROM bearing_set WHERE rig = ?1 AND bearing = ?2 AND replaced_utc IS NULL",
-                params![s.rig, s.bearing],
-                |r| r.get(0),
-            )
-            .optional()?;
-        if let Some(c) = current.filter(|c| s.installed_utc <= *c) {
+        if let Some((_, _, c)) = in_place.filter(|p| s.installed_utc <= p.2) {
             return Err(bad(
                 "install date",
                 format!(
@@ -507,6 +582,44 @@ mod tests {
             .unwrap_err()
             .to_string()
             .contains("not after"));
+        let _ = std::fs::remove_file(&p);
+    }
+
+    #[test]
+    fn a_set_without_drops_can_be_corrected_and_one_with_drops_cannot() {
+        let p = temp("amend");
+        let mut lb = Logbook::open(&p).unwrap();
+        lb.install(&new_set("a", "S1")).unwrap();
+        let mut s1 = entry("a", "h1", 0.01);
+        s1.record_time_utc = "2026-12-05T00:00:00Z".into();
+        lb.add_record(&[s1]).unwrap();
+        // S2 entered with a date too late for a drop recorded on it.
+        let mut s2 = new_set("a", "S2");
+        s2.installed_utc = "2026-12-20".into();
+        lb.install(&s2).unwrap();
+        let mut on_s2 = entry("a", "h2", 0.01);
+        on_s2.record_time_utc = "2026-12-10T00:00:00Z".into();
+        // Not before the drop of S1 it would take over.
+        s2.installed_utc = "2026-12-04".into();
+        let e = lb.install(&s2).unwrap_err().to_string();
+        assert!(e.contains("1 drops of the set before"), "{e}");
+        s2.installed_utc = "2026-12-08".into();
+        s2.max_drops = Some(9);
+        let set = lb.install(&s2).unwrap();
+        assert_eq!(
+            (set.id, set.installed_utc.as_str(), set.max_drops),
+            (2, "2026-12-08", Some(9))
+        );
+        assert_eq!(
+            lb.sets().unwrap()[0].replaced_utc.as_deref(),
+            Some("2026-12-08")
+        );
+        lb.add_record(&[on_s2]).unwrap();
+        assert_eq!(lb.rows(2).unwrap().len(), 1);
+        // Now S2 holds a drop: its date stays.
+        s2.installed_utc = "2026-12-07".into();
+        let e = lb.install(&s2).unwrap_err().to_string();
+        assert!(e.contains("holds 1 drops"), "{e}");
         let _ = std::fs::remove_file(&p);
     }
 
