@@ -3,32 +3,27 @@
 //! `summaries` (every set's Miner sum, advice, trend and the condition statistic of
 //! every drop on four indicators) over 2 × 1000 drops.
 
+#[path = "../tests/support/mod.rs"]
+mod support;
+
 use amb_logbook::{DropEntry, Logbook, NewSet};
 use criterion::{criterion_group, criterion_main, Criterion};
 use std::path::PathBuf;
 
+/// A drop whose indicators vary a little with `k` (peers that are not all equal).
 fn entry(bearing: &str, hash: &str, k: usize) -> DropEntry {
     let x = (k % 7) as f64;
     DropEntry {
-        rig: "rig".into(),
-        bearing: bearing.into(),
-        record_hash: hash.into(),
-        record_path: format!("{hash}.mcap"),
-        record_time_utc: "2026-12-25T00:00:00Z".into(),
         speed_rpm: 6000.0 + 100.0 * x,
         peak_load_n: Some(1500.0 + x),
-        load_ratio_c0: Some(0.05),
-        utilisation: Some(1e-6),
         d_val: 80.0 + x,
         v_val: 5e4 + x,
         sync_time_s: Some(0.16 + 1e-3 * x),
-        speed_loss_rpm: Some(80.0),
         friction_coefficient: Some(0.1 + 1e-3 * x),
-        race_decay_rate_1_s: Some(0.014),
         whirl_onset_s: Some(0.3),
         whirl_frequency_hz: Some(60.0),
         whirl_direction: Some("backward".into()),
-        verdict: "pass".into(),
+        ..support::entry(bearing, hash)
     }
 }
 
@@ -41,15 +36,8 @@ fn fresh(tag: &str) -> (PathBuf, Logbook) {
     let mut lb = Logbook::open(&p).unwrap();
     for (b, s) in [("a", "A1"), ("b", "B1")] {
         lb.install(&NewSet {
-            rig: "rig".into(),
-            bearing: b.into(),
-            serial: s.into(),
-            installed_utc: "2026-12-01".into(),
-            utilisation_limit: 1.0,
-            dynamic_factor: 1.6,
-            max_overloads: 1,
             max_drops: Some(5000),
-            note: String::new(),
+            ..support::new_set(b, s)
         })
         .unwrap();
     }

@@ -2,31 +2,10 @@
 //! `amb logbook add`): each transaction takes the write lock when it begins and waits
 //! for the other, so neither fails with "database is locked" and every record lands.
 
-use amb_logbook::{DropEntry, Logbook, NewSet};
+mod support;
 
-fn entry(bearing: &str, hash: &str) -> DropEntry {
-    DropEntry {
-        rig: "rig".into(),
-        bearing: bearing.into(),
-        record_hash: hash.into(),
-        record_path: format!("{hash}.mcap"),
-        record_time_utc: "2026-12-25T00:00:00Z".into(),
-        speed_rpm: 6000.0,
-        peak_load_n: Some(1500.0),
-        load_ratio_c0: Some(0.05),
-        utilisation: Some(1e-6),
-        d_val: 80.0,
-        v_val: 5e4,
-        sync_time_s: Some(0.16),
-        speed_loss_rpm: Some(80.0),
-        friction_coefficient: Some(0.1),
-        race_decay_rate_1_s: Some(0.014),
-        whirl_onset_s: None,
-        whirl_frequency_hz: None,
-        whirl_direction: None,
-        verdict: "pass".into(),
-    }
-}
+use amb_logbook::Logbook;
+use support::{entry, new_set};
 
 #[test]
 fn two_writers_both_land_every_record() {
@@ -34,18 +13,7 @@ fn two_writers_both_land_every_record() {
     let _ = std::fs::remove_file(&db);
     let mut lb = Logbook::open(&db).unwrap();
     for (b, s) in [("a", "A"), ("b", "B")] {
-        lb.install(&NewSet {
-            rig: "rig".into(),
-            bearing: b.into(),
-            serial: s.into(),
-            installed_utc: "2026-12-01".into(),
-            utilisation_limit: 1.0,
-            dynamic_factor: 1.6,
-            max_overloads: 1,
-            max_drops: None,
-            note: String::new(),
-        })
-        .unwrap();
+        lb.install(&new_set(b, s)).unwrap();
     }
     drop(lb);
     let writers: Vec<_> = (0..2)

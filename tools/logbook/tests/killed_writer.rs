@@ -3,61 +3,29 @@
 //! logbook is next opened. The test runs itself as the writer: a child process that
 //! adds records of BATCH rows, one transaction each, and says so after each commit.
 
-use amb_logbook::{DropEntry, Logbook, NewSet};
+mod support;
+
+use amb_logbook::{DropEntry, Logbook};
 use std::io::{BufRead, BufReader, Write};
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::time::Duration;
+use support::{entry, new_set};
 
 const CHILD: &str = "AMB_LOGBOOK_WRITER_DB";
 const BATCH: usize = 400;
-
-fn entry(hash: String) -> DropEntry {
-    DropEntry {
-        rig: "rig".into(),
-        bearing: "a".into(),
-        record_path: format!("{hash}.mcap"),
-        record_hash: hash,
-        record_time_utc: "2026-12-25T00:00:00Z".into(),
-        speed_rpm: 6000.0,
-        peak_load_n: Some(1500.0),
-        load_ratio_c0: Some(0.05),
-        utilisation: Some(1e-6),
-        d_val: 80.0,
-        v_val: 5e4,
-        sync_time_s: Some(0.16),
-        speed_loss_rpm: Some(80.0),
-        friction_coefficient: Some(0.1),
-        race_decay_rate_1_s: Some(0.014),
-        whirl_onset_s: None,
-        whirl_frequency_hz: None,
-        whirl_direction: None,
-        verdict: "pass".into(),
-    }
-}
 
 /// The writer: add records until killed.
 fn writer(db: &Path) {
     let mut lb = Logbook::open(db).expect("open");
     if lb.sets().expect("sets").is_empty() {
-        lb.install(&NewSet {
-            rig: "rig".into(),
-            bearing: "a".into(),
-            serial: "S".into(),
-            installed_utc: "2026-12-01".into(),
-            utilisation_limit: 1.0,
-            dynamic_factor: 1.6,
-            max_overloads: 1,
-            max_drops: None,
-            note: String::new(),
-        })
-        .expect("install");
+        lb.install(&new_set("a", "S")).expect("install");
     }
     let pid = std::process::id();
     let mut out = std::io::stdout();
     for k in 0.. {
         let e: Vec<DropEntry> = (0..BATCH)
-            .map(|i| entry(format!("{pid}-{k}-{i}")))
+            .map(|i| entry("a", &format!("{pid}-{k}-{i}")))
             .collect();
         lb.add_record(&e).expect("add");
         writeln!(out, "committed")
