@@ -139,10 +139,10 @@ fn print_summary(s: &SetSummary) {
     let set = &s.set;
     println!(
         "{} / {}: serial {}, installed {}{}",
-        set.rig,
-        set.bearing,
-        set.serial,
-        set.installed_utc,
+        set.spec.rig,
+        set.spec.bearing,
+        set.spec.serial,
+        set.spec.installed_utc,
         set.replaced_utc
             .as_ref()
             .map_or(String::new(), |r| format!(", replaced {r}"))
@@ -151,7 +151,7 @@ fn print_summary(s: &SetSummary) {
         "  {} drops; cumulative utilisation {:.4e} of {} (Miner sum of the per-drop L10 use{})",
         s.drops,
         s.utilisation_sum,
-        set.utilisation_limit,
+        set.spec.utilisation_limit,
         if s.drops_without_utilisation > 0 {
             format!("; {} drops have none", s.drops_without_utilisation)
         } else {
@@ -162,8 +162,8 @@ fn print_summary(s: &SetSummary) {
         "  {} above C0, {} above the dynamic limit {} x C0 (replace at {}); drops left: {} by count, {} by utilisation",
         s.above_c0,
         s.above_dynamic_limit,
-        set.dynamic_factor,
-        set.max_overloads,
+        set.spec.dynamic_factor,
+        set.spec.max_overloads,
         s.remaining_drops_by_count
             .map_or_else(|| "-".into(), |v| v.to_string()),
         s.remaining_drops_by_utilisation
@@ -238,7 +238,8 @@ pub fn cmd_logbook(a: &LogbookArgs) -> Result<(), LogbookCmdError> {
             new.validate()?;
             let mut lb = Logbook::open(&a.db)?;
             let again = lb.sets()?.iter().any(|x| {
-                (&x.rig, &x.bearing, &x.serial) == (&new.rig, &new.bearing, &new.serial)
+                (&x.spec.rig, &x.spec.bearing, &x.spec.serial)
+                    == (&new.rig, &new.bearing, &new.serial)
                     && x.replaced_utc.is_none()
             });
             let set = lb.install(&new)?;
@@ -246,10 +247,10 @@ pub fn cmd_logbook(a: &LogbookArgs) -> Result<(), LogbookCmdError> {
                 "{}: bearing set {} {} in {} / {} on {}",
                 a.db.display(),
                 if again { "corrected" } else { "installed" },
-                set.serial,
-                set.rig,
-                set.bearing,
-                set.installed_utc
+                set.spec.serial,
+                set.spec.rig,
+                set.spec.bearing,
+                set.spec.installed_utc
             );
             Ok(())
         }

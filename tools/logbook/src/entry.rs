@@ -31,20 +31,13 @@ pub struct NewSet {
     pub note: String,
 }
 
-/// A bearing set as stored.
+/// A bearing set as stored: what was installed, its row id and when it was replaced.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct BearingSet {
     pub id: i64,
-    pub rig: String,
-    pub bearing: String,
-    pub serial: String,
-    pub installed_utc: String,
+    #[serde(flatten)]
+    pub spec: NewSet,
     pub replaced_utc: Option<String>,
-    pub utilisation_limit: f64,
-    pub dynamic_factor: f64,
-    pub max_overloads: i64,
-    pub max_drops: Option<i64>,
-    pub note: String,
 }
 
 /// What one drop did to one bearing (from its severity report).
@@ -99,13 +92,6 @@ pub struct Added {
     pub duplicates: usize,
 }
 
-fn bad(what: &str, detail: String) -> LogbookError {
-    LogbookError::Input {
-        what: what.into(),
-        detail,
-    }
-}
-
 impl NewSet {
     /// Refuse what cannot describe a set: empty names, a date that is not UTC, limits
     /// that are not positive finite numbers.
@@ -116,11 +102,11 @@ impl NewSet {
             ("serial", &self.serial),
         ] {
             if v.trim().is_empty() {
-                return Err(bad(what, "must not be empty".into()));
+                return Err(LogbookError::input(what, "must not be empty".into()));
             }
         }
         if !time::is_utc_stamp(&self.installed_utc) {
-            return Err(bad(
+            return Err(LogbookError::input(
                 "install date",
                 format!(
                     "`{}` is not YYYY-MM-DD or YYYY-MM-DDTHH:MM:SSZ",
@@ -133,17 +119,23 @@ impl NewSet {
             ("dynamic factor", self.dynamic_factor),
         ] {
             if !(v.is_finite() && v > 0.0) {
-                return Err(bad(what, format!("{v} must be a positive number")));
+                return Err(LogbookError::input(
+                    what,
+                    format!("{v} must be a positive number"),
+                ));
             }
         }
         if self.max_overloads < 1 {
-            return Err(bad(
+            return Err(LogbookError::input(
                 "max overloads",
                 format!("{} must be at least 1", self.max_overloads),
             ));
         }
         if self.max_drops.is_some_and(|m| m < 1) {
-            return Err(bad("max drops", "must be at least 1".into()));
+            return Err(LogbookError::input(
+                "max drops",
+                "must be at least 1".into(),
+            ));
         }
         Ok(())
     }
@@ -170,7 +162,10 @@ impl DropEntry {
         ];
         for (k, v) in values {
             if let Some(v) = v.filter(|v| !v.is_finite()) {
-                return Err(bad(&what(k), format!("{v} is not a finite number")));
+                return Err(LogbookError::input(
+                    &what(k),
+                    format!("{v} is not a finite number"),
+                ));
             }
         }
         for (k, v) in [
@@ -179,17 +174,17 @@ impl DropEntry {
             ("utilisation", self.utilisation),
         ] {
             if v.is_some_and(|v| v < 0.0) {
-                return Err(bad(&what(k), "must not be negative".into()));
+                return Err(LogbookError::input(&what(k), "must not be negative".into()));
             }
         }
         if !matches!(self.verdict.as_str(), "pass" | "fail" | "unknown") {
-            return Err(bad(
+            return Err(LogbookError::input(
                 &what("verdict"),
                 format!("`{}` is not pass, fail or unknown", self.verdict),
             ));
         }
         if !time::is_utc_stamp(&self.record_time_utc) {
-            return Err(bad(
+            return Err(LogbookError::input(
                 &what("record time"),
                 format!("`{}` is not a UTC time", self.record_time_utc),
             ));

@@ -35,3 +35,13 @@ pub enum LogbookError {
     #[error("logbook database: {0}")]
     Sql(#[from] rusqlite::Error),
 }
+
+impl LogbookError {
+    /// A bad input value: `what` it is and what is wrong with it.
+    pub(crate) fn input(what: &str, detail: String) -> Self {
+        LogbookError::Input {
+            what: what.into(),
+            detail,
+        }
+    }
+}

@@ -41,16 +41,18 @@ const ROW_COLUMNS: &str = "id, set_id, added_utc, rig, bearing, record_hash, rec
 fn set_from(r: &rusqlite::Row<'_>) -> rusqlite::Result<BearingSet> {
     Ok(BearingSet {
         id: r.get(0)?,
-        rig: r.get(1)?,
-        bearing: r.get(2)?,
-        serial: r.get(3)?,
-        installed_utc: r.get(4)?,
+        spec: NewSet {
+            rig: r.get(1)?,
+            bearing: r.get(2)?,
+            serial: r.get(3)?,
+            installed_utc: r.get(4)?,
+            utilisation_limit: r.get(6)?,
+            dynamic_factor: r.get(7)?,
+            max_overloads: r.get(8)?,
+            max_drops: r.get(9)?,
+            note: r.get(10)?,
+        },
         replaced_utc: r.get(5)?,
-        utilisation_limit: r.get(6)?,
-        dynamic_factor: r.get(7)?,
-        max_overloads: r.get(8)?,
-        max_drops: r.get(9)?,
-        note: r.get(10)?,
     })
 }
 
@@ -82,6 +84,126 @@ fn row_from(r: &rusqlite::Row<'_>) -> rusqlite::Result<DropRow> {
             verdict: r.get(21)?,
         },
     })
+}
+
+/// Correct the set `id` in place in `s`'s position, installed at `was` (see
+/// [`Logbook::install`]): refused once it holds drops, or when the new date would
+/// take a drop from the set before it.
+fn correct_set(tx: &Connection, s: &NewSet, id: i64, was: &str) -> Result<(), LogbookError> {
+    let drops: i64 = tx.query_row(
+        "SELECT count(*) FROM drop_row WHERE set_id = ?1",
+        [id],
+        |r| r.get(0),
+    )?;
+    if drops > 0 {
+        return Err(LogbookError::input(
+            "serial",
+            format!(
+                "`{}` is the set in {} / {} since {was} and holds {drops} drops: its date and limits stay as they were judged (a new set needs a new serial)",
+                s.serial, s.rig, s.bearing
+            ),
+        ));
+    }
+    let before: Option<String> = tx.query_row(
+        "SELECT max(installed_utc) FROM bearing_set WHERE rig = ?1 AND bearing = ?2 AND replaced_utc IS NOT NULL",
+        params![s.rig, s.bearing],
+        |r| r.get(0),
+    )?;
+    if let Some(b) = before.filter(|b| s.installed_utc <= *b) {
+        return Err(LogbookError::input(
+            "install date",
+            format!(
+                "{} is not after {b}, when the set before `{}` in {} / {} was installed",
+                s.installed_utc, s.serial, s.rig, s.bearing
+            ),
+        ));
+    }
+    // The set before keeps its drops: none of them may fall after the new date.
+    let later: i64 = tx.query_row(
+        "SELECT count(*) FROM drop_row d JOIN bearing_set b ON d.set_id = b.id
+         WHERE b.rig = ?1 AND b.bearing = ?2 AND b.replaced_utc = ?3 AND d.record_time_utc >= ?4",
+        params![s.rig, s.bearing, was, s.installed_utc],
+        |r| r.get(0),
+    )?;
+    if later > 0 {
+        return Err(LogbookError::input(
+            "install date",
+            format!(
+                "{}: {later} drops of the set before `{}` in {} / {} were recorded at or after it",
+                s.installed_utc, s.serial, s.rig, s.bearing
+            ),
+        ));
+    }
+    tx.execute(
+        "UPDATE bearing_set SET replaced_utc = ?3 WHERE rig = ?1 AND bearing = ?2 AND replaced_utc = ?4",
+        params![s.rig, s.bearing, s.installed_utc, was],
+    )?;
+    tx.execute(
+        "UPDATE bearing_set SET installed_utc = ?2, utilisation_limit = ?3, dynamic_factor = ?4, max_overloads = ?5, max_drops = ?6, note = ?7 WHERE id = ?1",
+        params![
+            id,
+            s.installed_utc,
+            s.utilisation_limit,
+            s.dynamic_factor,
+            s.max_overloads,
+            s.max_drops,
+            s.note
+        ],
+    )?;
+    Ok(())
+}
+
+/// Insert `s` as a new set, replacing the one in its position (installed at
+/// `in_place_since`, if any); its row id.
+fn insert_set(
+    tx: &Connection,
+    s: &NewSet,
+    in_place_since: Option<String>,
+) -> Result<i64, LogbookError> {
+    let serial_taken: Option<i64> = tx
+        .query_row(
+            "SELECT id FROM bearing_set WHERE rig = ?1 AND serial = ?2",
+            params![s.rig, s.serial],
+            |r| r.get(0),
+        )
+        .optional()?;
+    if serial_taken.is_some() {
+        return Err(LogbookError::input(
+            "serial",
+            format!(
+                "`{}` is already in this logbook for rig `{}`",
+                s.serial, s.rig
+            ),
+        ));
+    }
+    if let Some(c) = in_place_since.filter(|c| s.installed_utc <= *c) {
+        return Err(LogbookError::input(
+            "install date",
+            format!(
+                "{} is not after {}, when the set now in {} / {} was installed",
+                s.installed_utc, c, s.rig, s.bearing
+            ),
+        ));
+    }
+    tx.execute(
+        "UPDATE bearing_set SET replaced_utc = ?3 WHERE rig = ?1 AND bearing = ?2 AND replaced_utc IS NULL",
+        params![s.rig, s.bearing, s.installed_utc],
+    )?;
+    tx.execute(
+        "INSERT INTO bearing_set (rig, bearing, serial, installed_utc, utilisation_limit, dynamic_factor, max_overloads, max_drops, note) VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9)",
+        params![
+            s.rig,
+            s.bearing,
+            s.serial,
+            s.installed_utc,
+            s.utilisation_limit,
+            s.dynamic_factor,
+            s.max_overloads,
+            s.max_drops,
+            s.note
+        ],
+    )?;
+    Ok(tx.last_insert_rowid())
 }
 
 impl Logbook {
@@ -157,10 +279,6 @@ impl Logbook {
     /// added, is put right without a new logbook. Once it holds drops it is refused.
     pub fn install(&mut self, s: &NewSet) -> Result<BearingSet, LogbookError> {
         s.validate()?;
-        let bad = |what: &str, detail: String| LogbookError::Input {
-            what: what.into(),
-            detail,
-        };
         let tx = self
             .conn
             .transaction_with_behavior(TransactionBehavior::Immediate)?;
@@ -171,120 +289,13 @@ impl Logbook {
                 |r| Ok((r.get(0)?, r.get(1)?, r.get(2)?)),
             )
             .optional()?;
-        if let Some((id, serial, was)) = in_place.clone().filter(|p| p.1 == s.serial) {
-            let drops: i64 = tx.query_row(
-                "SELECT count(*) FROM drop_row WHERE set_id = ?1",
-                [id],
-                |r| r.get(0),
-            )?;
-            if drops > 0 {
-                return Err(bad(
-                    "serial",
-                    format!(
-                        "`{serial}` is the set in {} / {} since {was} and holds {drops} drops: its date and limits stay as they were judged (a new set needs a new serial)",
-                        s.rig, s.bearing
-                    ),
-                ));
+        let id = match in_place {
+            Some((id, serial, was)) if serial == s.serial => {
+                correct_set(&tx, s, id, &was)?;
+                id
             }
-            let before: Option<String> = tx
-                .query_row(
-                    "SELECT max(installed_utc) FROM bearing_set WHERE rig = ?1 AND bearing = ?2 AND replaced_utc IS NOT NULL",
-                    params![s.rig, s.bearing],
-                    |r| r.get(0),
-                )?;
-            if let Some(b) = before.filter(|b| s.installed_utc <= *b) {
-                return Err(bad(
-                    "install date",
-                    format!(
-                        "{} is not after {b}, when the set before `{serial}` in {} / {} was installed",
-                        s.installed_utc, s.rig, s.bearing
-                    ),
-                ));
-            }
-            // The set before keeps its drops: none of them may fall after the new date.
-            let later: i64 = tx.query_row(
-                "SELECT count(*) FROM drop_row d JOIN bearing_set b ON d.set_id = b.id
-                 WHERE b.rig = ?1 AND b.bearing = ?2 AND b.replaced_utc = ?3 AND d.record_time_utc >= ?4",
-                params![s.rig, s.bearing, was, s.installed_utc],
-                |r| r.get(0),
-            )?;
-            if later > 0 {
-                return Err(bad(
-                    "install date",
-                    format!(
-                        "{}: {later} drops of the set before `{serial}` in {} / {} were recorded at or after it",
-                        s.installed_utc, s.rig, s.bearing
-                    ),
-                ));
-            }
-            tx.execute(
-                "UPDATE bearing_set SET replaced_utc = ?3 WHERE rig = ?1 AND bearing = ?2 AND replaced_utc = ?4",
-                params![s.rig, s.bearing, s.installed_utc, was],
-            )?;
-            tx.execute(
-                "UPDATE bearing_set SET installed_utc = ?2, utilisation_limit = ?3, dynamic_factor = ?4, max_overloads = ?5, max_drops = ?6, note = ?7 WHERE id = ?1",
-                params![
-                    id,
-                    s.installed_utc,
-                    s.utilisation_limit,
-                    s.dynamic_factor,
-                    s.max_overloads,
-                    s.max_drops,
-                    s.note
-                ],
-            )?;
-            let set = tx.query_row(
-                &format!("SELECT {SET_COLUMNS} FROM bearing_set WHERE id = ?1"),
-                [id],
-                set_from,
-            )?;
-            tx.commit()?;
-            return Ok(set);
-        }
-        let serial_taken: Option<i64> = tx
-            .query_row(
-                "SELECT id FROM bearing_set WHERE rig = ?1 AND serial = ?2",
-                params![s.rig, s.serial],
-                |r| r.get(0),
-            )
-            .optional()?;
-        if serial_taken.is_some() {
-            return Err(bad(
-                "serial",
-                format!(
-                    "`{}` is already in this logbook for rig `{}`",
-                    s.serial, s.rig
-                ),
-            ));
-        }
-        if let Some((_, _, c)) = in_place.filter(|p| s.installed_utc <= p.2) {
-            return Err(bad(
-                "install date",
-                format!(
-                    "{} is not after {}, when the set now in {} / {} was installed",
-                    s.installed_utc, c, s.rig, s.bearing
-                ),
-            ));
-        }
-        tx.execute(
-            "UPDATE bearing_set SET replaced_utc = ?3 WHERE rig = ?1 AND bearing = ?2 AND replaced_utc IS NULL",
-            params![s.rig, s.bearing, s.installed_utc],
-        )?;
-        tx.execute(
-            "INSERT INTO bearing_set (rig, bearing, serial, installed_utc, utilisation_limit, dynamic_factor, max_overloads, max_drops, note) VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9)",
-            params![
-                s.rig,
-                s.bearing,
-                s.serial,
-                s.installed_utc,
-                s.utilisation_limit,
-                s.dynamic_factor,
-                s.max_overloads,
-                s.max_drops,
-                s.note
-            ],
-        )?;
-        let id = tx.last_insert_rowid();
+            other => insert_set(&tx, s, other.map(|p| p.2))?,
+        };
         let set = tx.query_row(
             &format!("SELECT {SET_COLUMNS} FROM bearing_set WHERE id = ?1"),
             [id],
@@ -409,8 +420,8 @@ impl Logbook {
     ) -> Result<Vec<SetSummary>, LogbookError> {
         let sets = self.sets()?;
         if let Some(b) = bearing {
-            if !sets.iter().any(|s| s.bearing == b) {
-                let mut known: Vec<String> = sets.iter().map(|s| s.bearing.clone()).collect();
+            if !sets.iter().any(|s| s.spec.bearing == b) {
+                let mut known: Vec<String> = sets.iter().map(|s| s.spec.bearing.clone()).collect();
                 known.sort();
                 known.dedup();
                 return Err(LogbookError::UnknownBearing {
@@ -426,7 +437,7 @@ impl Logbook {
         }
         let mut out = Vec::new();
         for s in sets {
-            if bearing.is_some_and(|b| b != s.bearing) || (!all && s.replaced_utc.is_some()) {
+            if bearing.is_some_and(|b| b != s.spec.bearing) || (!all && s.replaced_utc.is_some()) {
                 continue;
             }
             let rows = self.rows(s.id)?;
@@ -484,11 +495,17 @@ mod tests {
         d
     }
 
-    #[test]
-    fn rows_are_append_only_and_counted_once() {
-        let p = temp("append");
+    /// A new logbook at `temp(name)` with set S1 in position `a`.
+    fn with_set(name: &str) -> (PathBuf, Logbook) {
+        let p = temp(name);
         let mut lb = Logbook::open(&p).unwrap();
         lb.install(&new_set("a", "S1")).unwrap();
+        (p, lb)
+    }
+
+    #[test]
+    fn rows_are_append_only_and_counted_once() {
+        let (p, mut lb) = with_set("append");
         assert_eq!(lb.add_record(&[entry("a", "h1", 0.01)]).unwrap().rows, 1);
         let again = lb.add_record(&[entry("a", "h1", 0.01)]).unwrap();
         assert_eq!((again.rows, again.duplicates), (0, 1));
@@ -519,9 +536,7 @@ mod tests {
 
     #[test]
     fn a_record_is_all_or_nothing() {
-        let p = temp("atomic");
-        let mut lb = Logbook::open(&p).unwrap();
-        lb.install(&new_set("a", "S1")).unwrap();
+        let (p, mut lb) = with_set("atomic");
         // `b` has no set: the whole record is refused, `a`'s entry included.
         let e = lb
             .add_record(&[entry("a", "h1", 0.01), entry("b", "h1", 0.01)])
@@ -533,9 +548,7 @@ mod tests {
 
     #[test]
     fn advice_at_the_limits() {
-        let p = temp("advice");
-        let mut lb = Logbook::open(&p).unwrap();
-        lb.install(&new_set("a", "S1")).unwrap();
+        let (p, mut lb) = with_set("advice");
         for (k, u) in [0.2, 0.3].iter().enumerate() {
             lb.add_record(&[entry("a", &format!("h{k}"), *u)]).unwrap();
         }
@@ -556,9 +569,7 @@ mod tests {
 
     #[test]
     fn a_drop_goes_to_the_set_that_was_in_place_at_its_time() {
-        let p = temp("by-time");
-        let mut lb = Logbook::open(&p).unwrap();
-        lb.install(&new_set("a", "S1")).unwrap();
+        let (p, mut lb) = with_set("by-time");
         let mut second = new_set("a", "S2");
         second.installed_utc = "2026-12-20".into();
         lb.install(&second).unwrap();
@@ -587,9 +598,7 @@ mod tests {
 
     #[test]
     fn a_set_without_drops_can_be_corrected_and_one_with_drops_cannot() {
-        let p = temp("amend");
-        let mut lb = Logbook::open(&p).unwrap();
-        lb.install(&new_set("a", "S1")).unwrap();
+        let (p, mut lb) = with_set("amend");
         let mut s1 = entry("a", "h1", 0.01);
         s1.record_time_utc = "2026-12-05T00:00:00Z".into();
         lb.add_record(&[s1]).unwrap();
@@ -607,7 +616,7 @@ mod tests {
         s2.max_drops = Some(9);
         let set = lb.install(&s2).unwrap();
         assert_eq!(
-            (set.id, set.installed_utc.as_str(), set.max_drops),
+            (set.id, set.spec.installed_utc.as_str(), set.spec.max_drops),
             (2, "2026-12-08", Some(9))
         );
         assert_eq!(
@@ -625,9 +634,7 @@ mod tests {
 
     #[test]
     fn rows_that_would_corrupt_the_sums_are_refused() {
-        let p = temp("finite");
-        let mut lb = Logbook::open(&p).unwrap();
-        lb.install(&new_set("a", "S1")).unwrap();
+        let (p, mut lb) = with_set("finite");
         let cases: [fn(&mut DropEntry); 4] = [
             |e| e.utilisation = Some(f64::INFINITY),
             |e| e.load_ratio_c0 = Some(f64::NAN),

@@ -88,27 +88,27 @@ pub fn summarise(set: &BearingSet, rows: &[DropRow]) -> SetSummary {
             .count()
     };
     let above_c0 = above(1.0);
-    let above_dynamic_limit = above(set.dynamic_factor);
+    let above_dynamic_limit = above(set.spec.dynamic_factor);
     let drops = rows.len();
-    let remaining_drops_by_count = set.max_drops.map(|m| m - drops as i64);
+    let remaining_drops_by_count = set.spec.max_drops.map(|m| m - drops as i64);
     let mean_use = (!uses.is_empty()).then(|| utilisation_sum / uses.len() as f64);
     let remaining_drops_by_utilisation = mean_use
         .filter(|m| *m > 0.0)
-        .map(|m| ((set.utilisation_limit - utilisation_sum) / m).max(0.0));
+        .map(|m| ((set.spec.utilisation_limit - utilisation_sum) / m).max(0.0));
     let mut advice = Vec::new();
-    if utilisation_sum >= set.utilisation_limit {
+    if utilisation_sum >= set.spec.utilisation_limit {
         advice.push(format!(
             "replace: cumulative utilisation {:.3} has reached the limit {}",
-            utilisation_sum, set.utilisation_limit
+            utilisation_sum, set.spec.utilisation_limit
         ));
     }
-    if above_dynamic_limit as i64 >= set.max_overloads {
+    if above_dynamic_limit as i64 >= set.spec.max_overloads {
         advice.push(format!(
             "replace: {} drop(s) above the dynamic limit {} × C0 (limit {} overload(s))",
-            above_dynamic_limit, set.dynamic_factor, set.max_overloads
+            above_dynamic_limit, set.spec.dynamic_factor, set.spec.max_overloads
         ));
     }
-    if let Some(m) = set.max_drops {
+    if let Some(m) = set.spec.max_drops {
         if drops as i64 >= m {
             advice.push(format!("replace: {drops} drops reach the limit of {m}"));
         }

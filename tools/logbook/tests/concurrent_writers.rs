@@ -34,7 +34,12 @@ fn two_writers_both_land_every_record() {
     }
     let lb = Logbook::open(&db).unwrap();
     for s in lb.sets().unwrap() {
-        assert_eq!(lb.rows(s.id).unwrap().len(), 120, "bearing {}", s.bearing);
+        assert_eq!(
+            lb.rows(s.id).unwrap().len(),
+            120,
+            "bearing {}",
+            s.spec.bearing
+        );
     }
     let _ = std::fs::remove_file(&db);
 }

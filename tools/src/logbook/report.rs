@@ -35,7 +35,7 @@ fn trend_img(s: &SetSummary, rows: &[DropRow], tmp: &Path) -> Result<String, Plo
             sum
         })
         .collect();
-    let limit = vec![s.set.dynamic_factor; n.len()];
+    let limit = vec![s.set.spec.dynamic_factor; n.len()];
     let (_, sync) = column(rows, |r| r.entry.sync_time_s.map(|t| t * 1e3));
     let (_, whirl) = column(rows, |r| r.entry.whirl_frequency_hz);
     let (_, dval) = column(rows, |r| Some(r.entry.d_val));
@@ -132,7 +132,7 @@ fn trend_img(s: &SetSummary, rows: &[DropRow], tmp: &Path) -> Result<String, Plo
     ];
     let title = format!(
         "{} / {} / serial {}",
-        s.set.rig, s.set.bearing, s.set.serial
+        s.set.spec.rig, s.set.spec.bearing, s.set.spec.serial
     );
     x_panels(
         tmp,
@@ -175,20 +175,20 @@ pub fn html(
             "<h2>{} / {} — serial {}</h2><p>installed {}{}; {} drops; cumulative utilisation {:.4} of {} \
              ({} drops without an L10 use); {} above C0, {} above the dynamic limit {} × C0; \
              drops left by count {}, by utilisation {}</p>",
-            esc(&set.rig),
-            esc(&set.bearing),
-            esc(&set.serial),
-            esc(&set.installed_utc),
+            esc(&set.spec.rig),
+            esc(&set.spec.bearing),
+            esc(&set.spec.serial),
+            esc(&set.spec.installed_utc),
             set.replaced_utc
                 .as_ref()
                 .map_or(String::new(), |r| format!(", replaced {}", esc(r))),
             s.drops,
             s.utilisation_sum,
-            set.utilisation_limit,
+            set.spec.utilisation_limit,
             s.drops_without_utilisation,
             s.above_c0,
             s.above_dynamic_limit,
-            set.dynamic_factor,
+            set.spec.dynamic_factor,
             s.remaining_drops_by_count
                 .map_or_else(|| "–".into(), |v| v.to_string()),
             num(s.remaining_drops_by_utilisation, 1)
