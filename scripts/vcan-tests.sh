@@ -11,7 +11,7 @@
 #   3. candump/canplayer interop both ways: `amb bus play` of a candump log captured by
 #      candump, and canplayer of the same log captured by `amb bus dump`;
 #   4. `amb bus bench` on vcan0 (lockstep cycles per second; a benchmark, not a test);
-#   5. the quickstart campaign with `--bus vcan0`;
+#   5. a two-run campaign (tests/fixtures/campaign-vcan.toml) with `--bus vcan0,vcan1`;
 #   6. `amb bus check` of vcan0+vcan1 (up), then with vcan1 down (and the controller's
 #      start check refusing it);
 #   7. bus faults written as error frames with cansend (vcan passes CAN_ERR_FLAG frames
@@ -63,7 +63,11 @@ cp -r tests/fixtures "$STAGE/tests/fixtures"
 cp "$TESTBIN" "$STAGE/bus_processes"
 cp "$NOALLOC" "$STAGE/controller_node_no_alloc"
 cp "$ASYNC" "$STAGE/async_bus"
-scripts/vcan-guest.sh --out "$OUT" --timeout "${VCAN_TIMEOUT:-600}" --bin "$AMB" --bin "$STAGE/bus_processes" --bin "$STAGE/controller_node_no_alloc" \
+# The first guest takes 300-380 s here (QEMU TCG emulates the floating point of the
+# plant: its physics runs 20-50x slower than on the host, and the host speed itself
+# varies 2x within a day); its deadline is 900 s so that a CI machine twice as slow
+# still passes. A hang is still cut off there (and by the CI limit).
+scripts/vcan-guest.sh --out "$OUT" --timeout "${VCAN_TIMEOUT:-900}" --bin "$AMB" --bin "$STAGE/bus_processes" --bin "$STAGE/controller_node_no_alloc" \
   --bin "$STAGE/async_bus" \
   --file "$STAGE/configs" --file "$STAGE/tests" -- '
 export AMB_ROOT=/work AMB_BIN=/bin/amb
@@ -98,12 +102,15 @@ sleep 0.5
 canplayer -I out/short.log vcan1=vcan0
 wait $D
 amb bus bench --bus vcan0 --cycles 30000 --json > out/bench-vcan.json
-# The quickstart campaign on SocketCAN, two runs at once (one on vcan0, one on vcan1;
-# plant and controller processes), and the same campaign in-process on this machine.
-amb campaign configs/campaigns/quickstart.toml --out /tmp/camp-vcan --bus vcan0,vcan1 --jobs 2 --json > out/campaign-vcan.json 2> out/campaign-vcan.err
+# A campaign on SocketCAN, two runs at once (one on vcan0, one on vcan1; plant and
+# controller processes), and the same campaign in-process on this machine. Its two runs
+# are the nominal set of the quickstart, 0.5 s after the drop (not 2.5 s): the full
+# quickstart took 210 s of the 552 s deadline of this guest here, and overran it on a
+# slower CI machine. (No apostrophes in this script: it is one single-quoted string.)
+amb campaign tests/fixtures/campaign-vcan.toml --out /tmp/camp-vcan --bus vcan0,vcan1 --jobs 2 --json > out/campaign-vcan.json 2> out/campaign-vcan.err
 echo "campaign rc=$?" >> out/campaign-vcan.err
 cp /tmp/camp-vcan/runs/nominal-3000rpm/plant.json out/campaign-vcan-plant.json
-amb campaign configs/campaigns/quickstart.toml --out /tmp/camp-inproc --jobs 2 --json > out/campaign-inproc.json 2> out/campaign-inproc.err
+amb campaign tests/fixtures/campaign-vcan.toml --out /tmp/camp-inproc --jobs 2 --json > out/campaign-inproc.json 2> out/campaign-inproc.err
 for r in /tmp/camp-vcan/runs/*/plant.json; do
   id=$(basename $(dirname $r))
   echo "$id $(grep -o "\"digest\": \"[0-9a-f]*\"" $r | cut -d\" -f4) $(grep -o "\"digest\": \"[0-9a-f]*\"" /tmp/camp-inproc/runs/$id/plant.json | cut -d\" -f4)" >> out/campaign-digests.txt

@@ -244,6 +244,80 @@ fn a_record_counts_once_and_the_sum_is_the_analyses_sum() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
+/// A real `amb campaign` output folder (tests/fixtures/campaign-vcan.toml: closed-loop
+/// lift-off, spin-up, drop and brake at 3000 and 6000 rpm): `amb logbook add DIR` takes
+/// each run's record once, the Miner sum is the sum of the runs' own analyses
+/// (`runs/*/analysis.json`, written by the campaign), and the folder added again adds
+/// nothing.
+#[test]
+fn a_campaign_folder_adds_each_runs_drop_once() {
+    let dir = tmp("campaign");
+    ok(
+        amb(&dir)
+            .arg("campaign")
+            .arg(root().join("tests/fixtures/campaign-vcan.toml"))
+            .args(["--out", "camp", "--jobs", "2"])
+            .output()
+            .unwrap(),
+        "amb campaign",
+    );
+    install(&dir);
+    let add = |what: &str| -> Vec<Value> {
+        let o = ok(
+            amb(&dir)
+                .args(["logbook", "add", "camp", "--json"])
+                .output()
+                .unwrap(),
+            what,
+        );
+        serde_json::from_slice::<Value>(&o.stdout)
+            .unwrap()
+            .as_array()
+            .unwrap()
+            .clone()
+    };
+    let first = add("add the campaign");
+    assert_eq!(first.len(), 2, "{first:?}");
+    for f in &first {
+        assert!(f["file"].as_str().unwrap().ends_with(".mcap"), "{f}");
+        assert_eq!(
+            (f["rows"].as_u64(), f["duplicates"].as_u64()),
+            (Some(2), Some(0)),
+            "{f}"
+        );
+    }
+    let mut expect = std::collections::BTreeMap::<String, f64>::new();
+    for run in ["nominal-3000rpm", "nominal-6000rpm"] {
+        let p = dir.join("camp/runs").join(run).join("analysis.json");
+        let r: Value = serde_json::from_slice(&std::fs::read(&p).unwrap()).unwrap();
+        for b in r["bearings"].as_array().unwrap() {
+            *expect
+                .entry(b["name"].as_str().unwrap().into())
+                .or_default() += b["life"]["utilisation"].as_f64().unwrap();
+        }
+    }
+    let sets = show(&dir);
+    assert_eq!(sets.len(), 2);
+    for s in &sets {
+        assert_eq!(s["drops"], 2, "{s}");
+        let name = s["set"]["bearing"].as_str().unwrap();
+        let (got, want) = (s["utilisation_sum"].as_f64().unwrap(), expect[name]);
+        assert!(want > 0.0, "{name}");
+        assert!(
+            (got - want).abs() <= 1e-12 * want,
+            "{name}: {got} vs {want}"
+        );
+    }
+    for f in add("add the campaign again") {
+        assert_eq!(
+            (f["rows"].as_u64(), f["duplicates"].as_u64()),
+            (Some(0), Some(2)),
+            "{f}"
+        );
+    }
+    assert!(show(&dir).iter().all(|s| s["drops"] == 2));
+    let _ = std::fs::remove_dir_all(&dir);
+}
 /// A logbook file that is not one (or is damaged) is refused with its name, exit 2,
 /// and left byte for byte as it was.
 #[test]

@@ -53,11 +53,12 @@ fn plant_and_controller_on_vcan() {
     assert_eq!(c["end"], "scenario ended");
     assert_eq!(p["bus"], "vcan0+vcan1");
 
-    // 5. The quickstart campaign on vcan0: every run recorded and analysed, the same
-    //    physics as on shared memory (tools/tests/campaign.rs).
+    // 5. A campaign on vcan0 and vcan1 at once (tests/fixtures/campaign-vcan.toml, the
+    //    quickstart's nominal set): every run recorded and analysed, the same frames as
+    //    in-process.
     let camp = json(&dir, "campaign-vcan.json");
     let runs = camp["runs"].as_array().expect("campaign runs");
-    assert_eq!(runs.len(), 4, "{camp}");
+    assert_eq!(runs.len(), 2, "{camp}");
     for r in runs {
         assert_eq!(r["ok"], true, "{r}");
         let peak = r["peak_force_n"].as_f64().unwrap();
@@ -71,7 +72,7 @@ fn plant_and_controller_on_vcan() {
     // Every run carried the frames of the same run in-process (the default link).
     let d = read(&dir, "campaign-digests.txt");
     let rows: Vec<Vec<&str>> = d.lines().map(|l| l.split(' ').collect()).collect();
-    assert_eq!(rows.len(), 4, "{d}");
+    assert_eq!(rows.len(), 2, "{d}");
     for r in &rows {
         assert_eq!(r.len(), 3, "{d}");
         assert_eq!(r[1].len(), 16, "{d}");
