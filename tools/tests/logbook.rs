@@ -119,6 +119,30 @@ fn flags_of(s: &Value, indicator: &str) -> Vec<u64> {
         .collect()
 }
 
+/// Every set holds `drops` drops and its Miner sum is the sum of its bearing's
+/// utilisation over the `amb analyze` reports `analyses`, to 1e-12.
+fn assert_sums_are_the_analyses(sets: &[Value], drops: u64, analyses: &[Value]) {
+    let mut expect = std::collections::BTreeMap::<String, f64>::new();
+    for r in analyses {
+        for b in r["bearings"].as_array().unwrap() {
+            *expect
+                .entry(b["name"].as_str().unwrap().into())
+                .or_default() += b["life"]["utilisation"].as_f64().unwrap();
+        }
+    }
+    assert_eq!(sets.len(), expect.len(), "{sets:?}");
+    for s in sets {
+        assert_eq!(s["drops"], drops, "{s}");
+        let name = s["set"]["bearing"].as_str().unwrap();
+        let (got, want) = (s["utilisation_sum"].as_f64().unwrap(), expect[name]);
+        assert!(want > 0.0, "{name}");
+        assert!(
+            (got - want).abs() <= 1e-12 * want,
+            "{name}: {got} vs {want}"
+        );
+    }
+}
+
 /// Six drops on a new bearing (μ = 0.10), then the friction rises run by run (0.12,
 /// 0.14): the first flagged run is the seventh, on the friction identified and on the
 /// synchronisation time, at both bearings; nothing is flagged before it.
@@ -213,34 +237,19 @@ fn a_record_counts_once_and_the_sum_is_the_analyses_sum() {
             "{f}"
         );
     }
-    let sets = show(&dir);
-    let mut expect = std::collections::BTreeMap::<String, f64>::new();
-    for k in 0..3 {
-        let o = ok(
-            amb(&dir)
-                .args(["analyze", &format!("d{k}.mcap"), "--json"])
-                .output()
-                .unwrap(),
-            "analyze",
-        );
-        let r: Value = serde_json::from_slice(&o.stdout).unwrap();
-        for b in r["bearings"].as_array().unwrap() {
-            *expect
-                .entry(b["name"].as_str().unwrap().into())
-                .or_default() += b["life"]["utilisation"].as_f64().unwrap();
-        }
-    }
-    for s in &sets {
-        assert_eq!(s["drops"], 3);
-        let name = s["set"]["bearing"].as_str().unwrap();
-        let got = s["utilisation_sum"].as_f64().unwrap();
-        let want = expect[name];
-        assert!(want > 0.0);
-        assert!(
-            (got - want).abs() <= 1e-12 * want,
-            "{name}: {got} vs {want}"
-        );
-    }
+    let analyses: Vec<Value> = (0..3)
+        .map(|k| {
+            let o = ok(
+                amb(&dir)
+                    .args(["analyze", &format!("d{k}.mcap"), "--json"])
+                    .output()
+                    .unwrap(),
+                "analyze",
+            );
+            serde_json::from_slice(&o.stdout).unwrap()
+        })
+        .collect();
+    assert_sums_are_the_analyses(&show(&dir), 3, &analyses);
     let _ = std::fs::remove_dir_all(&dir);
 }
 
@@ -286,28 +295,14 @@ fn a_campaign_folder_adds_each_runs_drop_once() {
             "{f}"
         );
     }
-    let mut expect = std::collections::BTreeMap::<String, f64>::new();
-    for run in ["nominal-3000rpm", "nominal-6000rpm"] {
-        let p = dir.join("camp/runs").join(run).join("analysis.json");
-        let r: Value = serde_json::from_slice(&std::fs::read(&p).unwrap()).unwrap();
-        for b in r["bearings"].as_array().unwrap() {
-            *expect
-                .entry(b["name"].as_str().unwrap().into())
-                .or_default() += b["life"]["utilisation"].as_f64().unwrap();
-        }
-    }
-    let sets = show(&dir);
-    assert_eq!(sets.len(), 2);
-    for s in &sets {
-        assert_eq!(s["drops"], 2, "{s}");
-        let name = s["set"]["bearing"].as_str().unwrap();
-        let (got, want) = (s["utilisation_sum"].as_f64().unwrap(), expect[name]);
-        assert!(want > 0.0, "{name}");
-        assert!(
-            (got - want).abs() <= 1e-12 * want,
-            "{name}: {got} vs {want}"
-        );
-    }
+    let analyses: Vec<Value> = ["nominal-3000rpm", "nominal-6000rpm"]
+        .iter()
+        .map(|run| {
+            let p = dir.join("camp/runs").join(run).join("analysis.json");
+            serde_json::from_slice(&std::fs::read(&p).unwrap()).unwrap()
+        })
+        .collect();
+    assert_sums_are_the_analyses(&show(&dir), 2, &analyses);
     for f in add("add the campaign again") {
         assert_eq!(
             (f["rows"].as_u64(), f["duplicates"].as_u64()),
